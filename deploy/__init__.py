@@ -1,0 +1,1 @@
+"""deploy package of a3c2."""

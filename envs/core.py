@@ -1,0 +1,184 @@
+"""The batched core every native POC environment implements, and the PettingZoo view of it.
+
+A core holds B independent copies of one environment as numpy arrays and steps them in lockstep.
+It never resets a copy by itself: the vectorized adapter (``envs.vector.NativeVecEnv``) resets
+finished copies, the PettingZoo adapter (``CoreParallelEnv``) runs one copy without auto-reset.
+Because both adapters drive the same core, the single and vectorized forms give identical
+trajectories for the same seed and actions.
+
+Each copy has its own ``numpy.random.Generator``, seeded by ``reset_copies(..., seeds)`` and
+otherwise continuing its own stream, so copy b of a vectorized env seeded with s behaves exactly
+like a single env reset with seed s + b.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from envs.action_check import check_actions
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one lockstep step of a core returns (arrays over the B copies)."""
+
+    rewards: np.ndarray  # [B, J] float32: each agent's reward for this step (0 for absent agents)
+    agent_done: np.ndarray  # [B, J] bool: the agent's part ends at this step (left or episode over)
+    done: np.ndarray  # [B] bool: the episode of this copy is over
+    truncated: np.ndarray  # [B] bool: it ended by the time limit rather than by the task
+
+
+class BatchedCore:
+    """B copies of one environment. Subclasses fill the attributes and the five methods."""
+
+    name: str = ""
+    num_envs: int
+    num_agents: int
+    obs_dims: tuple[int, ...]
+    num_actions: tuple[int, ...]
+    roles: tuple[str, ...]
+    state_dim: int
+    obs_low: float = -np.inf
+    obs_high: float = np.inf
+    has_graph: bool = False  # True where hearing is restricted (a per-step communication graph)
+    shared_reward: bool = False  # every agent receives the same team reward (counted once)
+
+    def __init__(self, num_envs: int):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.num_envs = num_envs
+        self.rngs = [np.random.default_rng() for _ in range(num_envs)]
+
+    def seed_copies(self, idx: np.ndarray, seeds) -> None:
+        if seeds is None:
+            return
+        for b, s in zip(idx, seeds):
+            self.rngs[b] = np.random.default_rng(s)
+
+    # --- to implement -------------------------------------------------------------------
+    def reset_copies(self, idx: np.ndarray, seeds=None) -> None:
+        """Start a new episode in copies ``idx`` (seeding each first when ``seeds`` is given)."""
+        raise NotImplementedError
+
+    def observe(self) -> np.ndarray:
+        """Observations [B, J, max(obs_dims)] float32, zero-padded and zero for absent agents."""
+        raise NotImplementedError
+
+    def alive(self) -> np.ndarray:
+        """[B, J] bool: which agents are in the team now (and must act)."""
+        raise NotImplementedError
+
+    def step(self, actions: np.ndarray) -> StepResult:
+        """Apply actions [B, J] (ignored for absent agents) in every copy."""
+        raise NotImplementedError
+
+    def state(self) -> np.ndarray:
+        """The full state of every copy, [B, state_dim] float32."""
+        raise NotImplementedError
+
+    # --- optional -----------------------------------------------------------------------
+    def graph(self) -> np.ndarray | None:
+        """[B, J, J] bool, hears[b, receiver, sender] for the current step; None = everyone."""
+        return None
+
+    def episode_metrics(self, b: int) -> dict:
+        """Environment-specific metrics of copy b's episode, read when it has just ended."""
+        return {}
+
+
+class CoreParallelEnv(ParallelEnv):
+    """A PettingZoo ParallelEnv over one copy of a ``BatchedCore``."""
+
+    metadata = {"render_modes": [], "name": "a3c2_core_env"}
+
+    def __init__(self, core: BatchedCore):
+        if core.num_envs != 1:
+            raise ValueError("CoreParallelEnv runs exactly one copy")
+        self.core = core
+        self.metadata = {"render_modes": [], "name": core.name}
+        self.possible_agents = [f"{core.roles[j]}_{j}" for j in range(core.num_agents)]
+        self._index = {a: j for j, a in enumerate(self.possible_agents)}
+        self.agents: list[str] = []
+        self._over = True
+
+    @functools.lru_cache(maxsize=None)
+    def observation_space(self, agent):
+        j = self._index[agent]
+        return spaces.Box(self.core.obs_low, self.core.obs_high, (self.core.obs_dims[j],), np.float32)
+
+    @functools.lru_cache(maxsize=None)
+    def action_space(self, agent):
+        return spaces.Discrete(self.core.num_actions[self._index[agent]])
+
+    def reset(self, seed=None, options=None):
+        self.core.reset_copies(np.array([0]), None if seed is None else [seed])
+        self._over = False
+        self.agents = self._live_agents()
+        return self._observations(), {a: {} for a in self.agents}
+
+    def step(self, actions: dict):
+        if self._over:
+            raise RuntimeError(f"{self.core.name}: step() called after the episode ended; call reset()")
+        unknown = set(actions) - set(self._index)
+        if unknown:
+            raise ValueError(f"{self.core.name}: unknown agent(s) {sorted(unknown)}; agents are {self.possible_agents}")
+        before = self.agents
+        batch = np.zeros((1, self.core.num_agents), dtype=np.int64)
+        for agent in before:
+            if agent not in actions:
+                raise ValueError(f"{self.core.name}: no action for live agent {agent}")
+            batch[0, self._index[agent]] = _as_action(self.core.name, agent, actions[agent])
+        check_actions(self.core.name, batch, self.core.num_actions, self.core.alive(), self.possible_agents)
+        result = self.core.step(batch)
+        obs = self.core.observe()[0]
+        rewards = {a: float(result.rewards[0, self._index[a]]) for a in before}
+        over = bool(result.done[0])
+        trunc = over and bool(result.truncated[0])
+        left = {a: bool(result.agent_done[0, self._index[a]]) for a in before}
+        terminations = {a: (left[a] and not trunc) for a in before}
+        truncations = {a: trunc for a in before}
+        infos = {a: {} for a in before}
+        if over:
+            self._over = True
+            metrics = self.core.episode_metrics(0)
+            for a in before:
+                infos[a] = dict(metrics)
+        self.agents = [] if over else self._live_agents()
+        joined = [a for a in self.agents if a not in rewards]
+        observations = {a: obs[self._index[a], : self.core.obs_dims[self._index[a]]].copy() for a in before}
+        for a in joined:  # agents entering mid-episode (traffic) appear with a first observation
+            observations[a] = obs[self._index[a], : self.core.obs_dims[self._index[a]]].copy()
+            rewards[a], terminations[a], truncations[a], infos[a] = 0.0, False, False, {}
+        return observations, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        return self.core.state()[0].copy()
+
+    def communication_graph(self) -> dict[str, list[str]]:
+        """For each live agent, the agents it hears at the current step."""
+        graph = self.core.graph()
+        live = self.agents
+        if graph is None:
+            return {a: [b for b in live if b != a] for a in live}
+        g = graph[0]
+        return {a: [b for b in live if b != a and g[self._index[a], self._index[b]]] for a in live}
+
+    def _live_agents(self) -> list[str]:
+        alive = self.core.alive()[0]
+        return [a for j, a in enumerate(self.possible_agents) if alive[j]]
+
+    def _observations(self) -> dict:
+        obs = self.core.observe()[0]
+        return {a: obs[self._index[a], : self.core.obs_dims[self._index[a]]].copy() for a in self.agents}
+
+
+def _as_action(env_name: str, agent: str, action) -> int:
+    arr = np.asarray(action)
+    if arr.shape != () or not np.issubdtype(arr.dtype, np.integer):
+        raise ValueError(f"{env_name}: action for {agent} must be one integer, got {action!r}")
+    return int(arr)

@@ -1,0 +1,246 @@
+"""The vectorized form used for training: B copies stepped in lockstep, arrays shaped [B, J, ...].
+
+Two implementations share one interface (``VecEnv``):
+- ``NativeVecEnv`` drives a numpy ``BatchedCore`` (the POC environments) with no Python loop
+  over copies on the step path;
+- ``ParallelVecEnv`` wraps B PettingZoo ParallelEnvs (the MPE adapters, or any ParallelEnv).
+Both auto-reset finished copies: the observation returned for a finished copy is the first one of
+its next episode, and ``done`` says the episode ended at that step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from envs.action_check import check_actions
+from envs.core import BatchedCore
+
+
+@dataclass
+class VecStep:
+    obs: np.ndarray  # [B, J, D] float32, after auto-reset of finished copies
+    rewards: np.ndarray  # [B, J] float32, rewards of the step just taken
+    agent_done: np.ndarray  # [B, J] bool, an agent's part ended at this step (no bootstrap after it)
+    done: np.ndarray  # [B] bool, the copy's episode ended at this step (and the copy was reset)
+    truncated: np.ndarray  # [B] bool, the episode ended by its time limit
+    alive: np.ndarray  # [B, J] bool, agents present in ``obs`` (they act next)
+    graph: np.ndarray | None  # [B, J, J] bool hears[receiver, sender] for ``obs``; None = all hear all
+    episodes: list[dict] = field(default_factory=list)  # one record per episode finished at this step
+
+
+class VecEnv:
+    """Interface of the vectorized environments (attributes are fixed after construction)."""
+
+    name: str
+    num_envs: int
+    num_agents: int
+    obs_dims: tuple[int, ...]  # true observation size per agent (obs arrays are padded to the max)
+    num_actions: tuple[int, ...]
+    roles: tuple[str, ...]  # agents with the same role may share networks
+    state_dim: int
+    has_graph: bool
+    shared_reward: bool  # the episode return counts a team reward once, not once per agent
+    agent_names: list[str]
+
+    @property
+    def obs_dim(self) -> int:
+        return max(self.obs_dims)
+
+    def reset(self, seed: int | None = None) -> VecStep:
+        raise NotImplementedError
+
+    def step(self, actions: np.ndarray) -> VecStep:
+        raise NotImplementedError
+
+    def state(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+
+class EpisodeBook:
+    """Running team return and length of every copy; emits a record when an episode ends."""
+
+    def __init__(self, num_envs: int, shared_reward: bool = False):
+        self.shared_reward = shared_reward
+        self.returns = np.zeros(num_envs, dtype=np.float64)
+        self.lengths = np.zeros(num_envs, dtype=np.int64)
+
+    def add(self, rewards: np.ndarray) -> None:
+        # A team reward handed to every agent is one reward, not J of them.
+        self.returns += rewards.max(axis=1) if self.shared_reward else rewards.sum(axis=1)
+        self.lengths += 1
+
+    def close(self, b: int, metrics: dict) -> dict:
+        record = {"env": int(b), "return": float(self.returns[b]), "length": int(self.lengths[b]), **metrics}
+        self.returns[b] = 0.0
+        self.lengths[b] = 0
+        return record
+
+
+class NativeVecEnv(VecEnv):
+    def __init__(self, core: BatchedCore, seed: int | None = None):
+        self.core = core
+        self.name = core.name
+        self.num_envs = core.num_envs
+        self.num_agents = core.num_agents
+        self.obs_dims = tuple(core.obs_dims)
+        self.num_actions = tuple(core.num_actions)
+        self.roles = tuple(core.roles)
+        self.state_dim = core.state_dim
+        self.has_graph = core.has_graph
+        self.shared_reward = core.shared_reward
+        self.agent_names = [f"{core.roles[j]}_{j}" for j in range(core.num_agents)]
+        self._book = EpisodeBook(self.num_envs, self.shared_reward)
+        self._seed = seed
+
+    def reset(self, seed: int | None = None) -> VecStep:
+        seed = self._seed if seed is None else seed
+        idx = np.arange(self.num_envs)
+        self.core.reset_copies(idx, None if seed is None else [seed + b for b in idx])
+        self._book = EpisodeBook(self.num_envs, self.shared_reward)
+        b, j = self.num_envs, self.num_agents
+        return VecStep(
+            obs=self.core.observe(),
+            rewards=np.zeros((b, j), np.float32),
+            agent_done=np.zeros((b, j), bool),
+            done=np.zeros(b, bool),
+            truncated=np.zeros(b, bool),
+            alive=self.core.alive().copy(),
+            graph=self.core.graph(),
+        )
+
+    def step(self, actions: np.ndarray) -> VecStep:
+        actions = np.asarray(actions)
+        check_actions(self.name, actions, self.num_actions, self.core.alive(), self.agent_names)
+        result = self.core.step(actions)
+        self._book.add(result.rewards)
+        episodes = []
+        finished = np.flatnonzero(result.done)
+        for b in finished:
+            episodes.append(self._book.close(b, self.core.episode_metrics(int(b))))
+        if finished.size:
+            self.core.reset_copies(finished)
+        return VecStep(
+            obs=self.core.observe(),
+            rewards=result.rewards,
+            agent_done=result.agent_done,
+            done=result.done,
+            truncated=result.truncated,
+            alive=self.core.alive().copy(),
+            graph=self.core.graph(),
+            episodes=episodes,
+        )
+
+    def state(self) -> np.ndarray:
+        return self.core.state()
+
+
+class ParallelVecEnv(VecEnv):
+    """B PettingZoo ParallelEnvs in lockstep: the generic vectorized form for any ParallelEnv.
+
+    Observations of agents with different sizes are zero-padded to the largest; an env may offer
+    ``communication_graph()`` (dict receiver -> senders it hears) and ``state()``.
+    """
+
+    def __init__(self, factory, num_envs: int, seed: int | None = None, name: str = ""):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.envs = [factory() for _ in range(num_envs)]
+        first = self.envs[0]
+        self.name = name or first.metadata.get("name", "env")
+        self.num_envs = num_envs
+        self.agent_names = list(first.possible_agents)
+        self.num_agents = len(self.agent_names)
+        self._index = {a: j for j, a in enumerate(self.agent_names)}
+        self.obs_dims = tuple(int(np.prod(first.observation_space(a).shape)) for a in self.agent_names)
+        self.num_actions = tuple(int(first.action_space(a).n) for a in self.agent_names)
+        self.roles = tuple(getattr(first, "roles", None) or ["agent"] * self.num_agents)
+        self.has_graph = hasattr(first, "communication_graph") and getattr(first, "has_graph", False)
+        self.shared_reward = bool(getattr(first, "shared_reward", False))
+        self._seed = seed
+        self._obs = np.zeros((num_envs, self.num_agents, max(self.obs_dims)), np.float32)
+        self._alive = np.zeros((num_envs, self.num_agents), bool)
+        self._book = EpisodeBook(num_envs, self.shared_reward)
+        self.state_dim = int(np.asarray(first.state()).size) if hasattr(first, "state") and _has_state(first) else 0
+
+    def reset(self, seed: int | None = None) -> VecStep:
+        seed = self._seed if seed is None else seed
+        for b in range(self.num_envs):
+            self._reset_copy(b, None if seed is None else seed + b)
+        self._book = EpisodeBook(self.num_envs, self.shared_reward)
+        b, j = self.num_envs, self.num_agents
+        return VecStep(self._obs.copy(), np.zeros((b, j), np.float32), np.zeros((b, j), bool),
+                       np.zeros(b, bool), np.zeros(b, bool), self._alive.copy(), self._graph())
+
+    def step(self, actions: np.ndarray) -> VecStep:
+        actions = np.asarray(actions)
+        check_actions(self.name, actions, self.num_actions, self._alive, self.agent_names)
+        b_, j_ = self.num_envs, self.num_agents
+        rewards = np.zeros((b_, j_), np.float32)
+        agent_done = np.zeros((b_, j_), bool)
+        done = np.zeros(b_, bool)
+        truncated = np.zeros(b_, bool)
+        episodes = []
+        for b, env in enumerate(self.envs):
+            acts = {a: int(actions[b, self._index[a]]) for a in env.agents}
+            obs, rew, term, trunc, infos = env.step(acts)
+            self._obs[b] = 0.0
+            self._alive[b] = False
+            for a, r in rew.items():
+                rewards[b, self._index[a]] = r
+                agent_done[b, self._index[a]] = term.get(a, False) or trunc.get(a, False)
+            for a in env.agents:
+                self._store_obs(b, a, obs[a])
+            if not env.agents:
+                done[b] = True
+                truncated[b] = any(trunc.values()) and not any(term.values())
+        self._book.add(rewards)
+        for b in np.flatnonzero(done):
+            env = self.envs[b]
+            metrics = env.episode_metrics() if hasattr(env, "episode_metrics") else {}
+            episodes.append(self._book.close(b, metrics))
+            self._reset_copy(b, None)
+        return VecStep(self._obs.copy(), rewards, agent_done, done, truncated, self._alive.copy(),
+                       self._graph(), episodes)
+
+    def state(self) -> np.ndarray:
+        return np.stack([np.asarray(env.state(), np.float32).ravel() for env in self.envs])
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+    def _reset_copy(self, b: int, seed: int | None) -> None:
+        obs, _ = self.envs[b].reset(seed=seed)
+        self._obs[b] = 0.0
+        self._alive[b] = False
+        for a in self.envs[b].agents:
+            self._store_obs(b, a, obs[a])
+
+    def _store_obs(self, b: int, agent: str, value) -> None:
+        j = self._index[agent]
+        flat = np.asarray(value, np.float32).ravel()
+        self._obs[b, j, : flat.size] = flat
+        self._alive[b, j] = True
+
+    def _graph(self) -> np.ndarray | None:
+        if not self.has_graph:
+            return None
+        g = np.zeros((self.num_envs, self.num_agents, self.num_agents), bool)
+        for b, env in enumerate(self.envs):
+            for receiver, senders in env.communication_graph().items():
+                for s in senders:
+                    g[b, self._index[receiver], self._index[s]] = True
+        return g
+
+
+def _has_state(env) -> bool:
+    try:
+        env.state()
+    except (NotImplementedError, AttributeError, TypeError):
+        return False
+    return True

@@ -1,0 +1,1 @@
+"""parameter_server package of a3c2."""

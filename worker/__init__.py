@@ -1,0 +1,1 @@
+"""worker package of a3c2."""

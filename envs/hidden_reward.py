@@ -81,4 +81,7 @@ class HiddenRewardCore(BatchedCore):
         ], axis=1).astype(np.float32)
 
     def episode_metrics(self, b):
-        return {"found": bool(self.found[b]), "found_at": int(self.found_at[b]) if self.found[b] else -1}
+        # found_at only exists for episodes where the cell was found, so its mean is over those.
+        if not self.found[b]:
+            return {"found": False}
+        return {"found": True, "found_at": int(self.found_at[b])}

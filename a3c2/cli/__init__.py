@@ -8,15 +8,7 @@ import click
 import numpy as np
 
 import envs
-
-
-class UserError(click.ClickException):
-    """An error the user caused: one line on stderr and exit code 2."""
-
-    exit_code = 2
-
-    def show(self, file=None):
-        click.echo(f"error: {self.format_message()}", err=True)
+from a3c2.cli.errors import UserError
 
 
 @click.group()
@@ -70,6 +62,16 @@ def rollout(env_name, episodes, num_envs, seed):
                f"length {lengths.mean():.1f} +- {lengths.std():.1f}")
     vec.close()
 
+
+def _register() -> None:
+    from a3c2.cli.evaluate import evaluate_command
+    from a3c2.cli.train import train
+
+    main.add_command(train)
+    main.add_command(evaluate_command)
+
+
+_register()
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,0 +1,150 @@
+"""The communication channel shared by training (on tensors, differentiable) and deployment.
+
+A message sent by agent s at step t reaches agent r at step t + 1 through, in order:
+1. topology: does r hear s at all (broadcast, the environment's graph, or unicast s -> s + 1);
+2. loss: dropped with probability p_loss; dropped messages and absent senders deliver rc_initial;
+3. noise: N(0, sigma) added to the content of what is delivered;
+4. jumble: with probability p_jumble the receiver gets, in every delivered slot, the sum (or
+   mean) of all it received instead of the distinct messages.
+The receiver's input is fixed slots (one per possible sender, in agent order, skipping itself)
+or an aggregate (sum or mean of what arrived), which copes with any team size.
+
+Random draws (``draw``, numpy) are separate from the differentiable mapping (``receive``,
+torch), so the trainer can replay exactly the draws its rollout used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from a3c2.config import ChannelConfig
+
+
+@dataclass
+class ChannelDraws:
+    """One step's delivery record for B envs: enough to replay the channel exactly."""
+
+    delivered: np.ndarray  # [B, Jr, Js] float32, 1 where s's message reached r
+    noise: np.ndarray | None  # [B, Jr, Js, CC] float32, or None without noise
+    jumbled: np.ndarray | None  # [B, Jr] bool, or None without jumble
+    attempted: int = 0  # messages the topology allowed between present agents
+    lost: int = 0  # of those, dropped by the injected loss
+
+
+def rc_dim(cfg: ChannelConfig, num_agents: int, cc: int) -> int:
+    if cc == 0:
+        return 0
+    return (num_agents - 1) * cc if cfg.receive == "slots" else cc
+
+
+def message_dim(cfg: ChannelConfig, num_agents: int, cc: int) -> int:
+    return (num_agents - 1) * cc if cfg.per_receiver else cc
+
+
+def others_index(num_agents: int) -> np.ndarray:
+    """[J, J-1]: for each agent, the other agents in order (its slots)."""
+    return np.array([[s for s in range(num_agents) if s != r] for r in range(num_agents)], dtype=np.int64).reshape(
+        num_agents, max(num_agents - 1, 0))
+
+
+def topology_mask(cfg: ChannelConfig, num_agents: int, graph: np.ndarray | None, num_envs: int) -> np.ndarray:
+    """[B, Jr, Js] bool: who may hear whom this step (never oneself)."""
+    j = num_agents
+    if cfg.topology == "local" and graph is not None:
+        mask = graph.astype(bool).copy()
+    elif cfg.topology == "unicast":
+        mask = np.zeros((num_envs, j, j), bool)
+        senders = np.arange(j)
+        mask[:, (senders + 1) % j, senders] = True
+    else:
+        mask = np.ones((num_envs, j, j), bool)
+    mask[:, np.arange(j), np.arange(j)] = False
+    return mask
+
+
+def draw(cfg: ChannelConfig, rng: np.random.Generator, cc: int, graph: np.ndarray | None,
+         senders_alive: np.ndarray, receivers_alive: np.ndarray, same_episode: np.ndarray) -> ChannelDraws:
+    """Draw one step's delivery for messages sent now and received at the next step.
+
+    ``senders_alive`` [B, J] is who sends now, ``receivers_alive`` [B, J] who is there to receive
+    at the next step, ``same_episode`` [B] false where the episode ended in between (nothing crosses
+    an episode boundary).
+    """
+    b, j = senders_alive.shape
+    allowed = topology_mask(cfg, j, graph, b)
+    allowed &= senders_alive[:, None, :] & receivers_alive[:, :, None] & same_episode[:, None, None]
+    delivered = allowed
+    lost = 0
+    if cfg.p_loss > 0:
+        dropped = rng.random(allowed.shape) < cfg.p_loss
+        delivered = allowed & ~dropped
+        lost = int((allowed & dropped).sum())
+    noise = None
+    if cfg.noise > 0 and cc > 0:
+        noise = (rng.standard_normal((b, j, j, cc)) * cfg.noise).astype(np.float32)
+    jumbled = rng.random((b, j)) < cfg.p_jumble if cfg.p_jumble > 0 else None
+    return ChannelDraws(delivered.astype(np.float32), noise, jumbled, int(allowed.sum()), lost)
+
+
+def silent_draws(num_envs: int, num_agents: int) -> ChannelDraws:
+    """Nothing delivered: what the first step of an episode receives (rc_initial everywhere)."""
+    return ChannelDraws(np.zeros((num_envs, num_agents, num_agents), np.float32), None, None)
+
+
+class Channel:
+    """The differentiable mapping from sent messages to received inputs, for J agents."""
+
+    def __init__(self, cfg: ChannelConfig, num_agents: int, cc: int):
+        self.cfg, self.num_agents, self.cc = cfg, num_agents, cc
+        self.rc_dim = rc_dim(cfg, num_agents, cc)
+        others = others_index(num_agents)
+        self._slots = torch.from_numpy(others)
+        self._rows = torch.arange(num_agents)[:, None]
+        # Per-receiver output slot k of sender s is meant for receiver others[s, k]; this maps
+        # (s, r) back to k, with the diagonal pointing at an extra zero slot.
+        to_k = np.full((num_agents, num_agents), num_agents - 1, dtype=np.int64)
+        for s in range(num_agents):
+            for k, r in enumerate(others[s]):
+                to_k[s, r] = k
+        self._to_k = torch.from_numpy(to_k)
+
+    def receive(self, sent: torch.Tensor, delivered: torch.Tensor, noise: torch.Tensor | None = None,
+                jumbled: torch.Tensor | None = None) -> torch.Tensor:
+        """Received inputs [..., Jr, rc_dim] from sent messages.
+
+        ``sent`` is [..., Js, CC], or [..., Js, (J-1)*CC] with per-receiver messages;
+        ``delivered`` [..., Jr, Js] (0/1 floats), ``noise`` [..., Jr, Js, CC], ``jumbled`` [..., Jr].
+        """
+        if self.rc_dim == 0:
+            return sent.new_zeros(*delivered.shape[:-1], 0)
+        msgs = self._as_received(sent)  # [..., Jr, Js, CC]
+        if noise is not None:
+            msgs = msgs + noise
+        d = delivered.unsqueeze(-1)
+        content = msgs * d
+        count = delivered.sum(-1, keepdim=True)  # [..., Jr, 1]
+        init = self.cfg.rc_initial
+        if self.cfg.receive != "slots":
+            total = content.sum(-2)
+            agg = total / count.clamp(min=1.0) if self.cfg.receive == "mean" else total
+            return agg + init * (count == 0).to(agg.dtype) if init else agg
+        if jumbled is not None:
+            total = content.sum(-2, keepdim=True)
+            mixed = total / count.unsqueeze(-1).clamp(min=1.0) if self.cfg.jumble == "mean" else total
+            content = torch.where(jumbled[..., None, None], d * mixed, content)
+        if init:
+            content = content + (1.0 - d) * init
+        slots = content[..., self._rows, self._slots, :]  # [..., Jr, J-1, CC]
+        return slots.flatten(-2)
+
+    def _as_received(self, sent: torch.Tensor) -> torch.Tensor:
+        j, cc = self.num_agents, self.cc
+        if not self.cfg.per_receiver:
+            return sent.unsqueeze(-3).expand(*sent.shape[:-2], j, j, cc)
+        per = sent.unflatten(-1, (j - 1, cc))  # [..., Js, J-1, CC]
+        per = torch.cat([per, per.new_zeros(*per.shape[:-2], 1, cc)], dim=-2)
+        full = per[..., torch.arange(j)[:, None], self._to_k, :]  # [..., Js, Jr, CC]
+        return full.transpose(-3, -2)

@@ -1,0 +1,86 @@
+"""Training flags shared by ``a3c2 train`` and ``a3c2 server``: each one overrides a preset value."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+from a3c2.config import Config, ConfigError, config_from_preset
+
+# flag -> (config field, click type, help)
+TRAINING_FLAGS = [
+    ("--comm-channels", "model.comm_channels", int, "CC, message length (0: independent A3C)"),
+    ("--size-x", "model.size_x", int, "layer-size modifier x of Table 1"),
+    ("--message", "model.message", click.Choice(["tanh", "binary"]), "message activation"),
+    ("--sharing", "model.sharing", click.Choice(["role", "agent"]), "networks shared per role or per agent"),
+    ("--workers", "train.workers", int, "worker loops"),
+    ("--envs-per-worker", "train.envs_per_worker", int, "B, vectorized env copies per worker"),
+    ("--max-steps", "train.max_steps", int, "stop after this many env steps"),
+    ("--max-time", "train.max_time", float, "stop after this many seconds"),
+    ("--seed", "train.seed", int, "base seed"),
+    ("--lr", "train.lr", float, "Adam learning rate eta"),
+    ("--gamma", "train.gamma", float, "discount factor"),
+    ("--t-max", "train.t_max", int, "steps per update"),
+    ("--entropy-beta", "train.entropy_beta", float, "entropy weight beta"),
+    ("--max-grad-norm", "train.max_grad_norm", float, "gradient-norm clip"),
+    ("--log-interval", "train.log_interval", float, "seconds between metrics lines"),
+    ("--checkpoint-interval", "train.checkpoint_interval", int, "updates between checkpoints"),
+    ("--max-staleness", "train.max_staleness", int, "refuse gradients this many versions old"),
+    ("--topology", "channel.topology", click.Choice(["broadcast", "local", "unicast"]), "who hears whom"),
+    ("--receive", "channel.receive", click.Choice(["slots", "sum", "mean"]), "receiver input"),
+    ("--p-loss", "channel.p_loss", float, "message loss probability"),
+    ("--noise", "channel.noise", float, "Gaussian noise sigma on messages"),
+    ("--p-jumble", "channel.p_jumble", float, "probability a receiver gets the sum of its messages"),
+]
+BOOLEAN_FLAGS = [
+    ("--per-receiver/--one-message", "channel.per_receiver", "a distinct message per receiver"),
+    ("--centralized-critic/--local-critic", "model.centralized_critic", "critic on the global state"),
+    ("--actor-gru/--no-actor-gru", "model.actor_gru", "a GRU layer in the actor"),
+]
+
+
+def _param_name(flag: str) -> str:
+    return flag.split("/")[0].lstrip("-").replace("-", "_")
+
+
+def training_options(fn):
+    """Decorate a click command with --preset, --env-arg and every training flag."""
+    for flag, _, typ, help_ in reversed(TRAINING_FLAGS):
+        fn = click.option(flag, type=typ, default=None, help=help_)(fn)
+    for flag, _, help_ in reversed(BOOLEAN_FLAGS):
+        fn = click.option(flag, default=None, help=help_)(fn)
+    fn = click.option("--env-arg", "env_args", multiple=True, metavar="KEY=VALUE",
+                      help="environment constructor argument (JSON value), repeatable")(fn)
+    fn = click.option("--preset", required=True, help="a row of the paper's Table 1 (see presets.toml)")(fn)
+    return fn
+
+
+def config_from_options(preset: str, env_args, options: dict) -> Config:
+    """The checked config: preset, then every flag that was given."""
+    overrides = {}
+    for flag, field, *_ in TRAINING_FLAGS + [(f, fl, None, h) for f, fl, h in BOOLEAN_FLAGS]:
+        value = options.get(_param_name(flag))
+        if value is not None:
+            overrides[field] = value
+    cfg = config_from_preset(preset, overrides)
+    for item in env_args:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--env-arg needs KEY=VALUE, got {item!r}")
+        try:
+            cfg.env.kwargs[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            cfg.env.kwargs[key] = raw
+    return cfg.check()
+
+
+def channel_overrides(cfg: Config, p_loss, noise, p_jumble) -> Config:
+    """Apply evaluation-time channel overrides to a loaded config."""
+    if p_loss is not None:
+        cfg.channel.p_loss = p_loss
+    if noise is not None:
+        cfg.channel.noise = noise
+    if p_jumble is not None:
+        cfg.channel.p_jumble = p_jumble
+    return cfg.check()

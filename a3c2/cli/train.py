@@ -1,0 +1,100 @@
+"""``a3c2 train``: the server core and N worker loops in one process, on threads (A3C style)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+import torch
+
+from a3c2.cli.errors import UserError
+from a3c2.cli.options import config_from_options, training_options
+from a3c2.config import Config, ConfigError
+from a3c2.run_log import RunLog
+from a3c2.team_builder import EnvShape
+from a3c2.trained_team import CONFIG_FILE
+from envs import UnknownEnvError
+from parameter_server.checkpointing import write_checkpoint
+from parameter_server.core import ParameterServerCore
+from parameter_server.local_service import InProcessService
+from worker.loop import WorkerLoop, run_worker_thread
+
+
+def worker_seed(cfg: Config, index: int) -> int:
+    return cfg.train.seed + 1000 * (index + 1)
+
+
+def prepare_run_dir(out: Path, cfg: Config) -> None:
+    if out.exists() and any(out.iterdir()):
+        raise ConfigError(f"{out} already holds files; choose a new --out directory")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / CONFIG_FILE).write_text(cfg.to_json())
+
+
+def run_in_process(cfg: Config, out: Path | None, progress: bool = True) -> dict:
+    """Train until the step or time limit; returns the last metrics line."""
+    torch.set_num_threads(1)
+    core = ParameterServerCore(cfg, EnvShape.probe(cfg))
+    log = RunLog(out, cfg.train.max_steps, cfg.to_dict(), progress)
+    service = InProcessService(core, log.add)
+    loops = [WorkerLoop(cfg, service, f"w{i}", worker_seed(cfg, i)) for i in range(cfg.train.workers)]
+    errors: list[Exception] = []
+    threads = [run_worker_thread(loop, errors) for loop in loops]
+    start = last_log = time.monotonic()
+    last_ckpt = 0
+    try:
+        while not errors and log.env_steps < cfg.train.max_steps:
+            if cfg.train.max_time and time.monotonic() - start >= cfg.train.max_time:
+                break
+            time.sleep(0.02)
+            if time.monotonic() - last_log >= cfg.train.log_interval:
+                last_log = time.monotonic()
+                log.flush(_server_stats(core))
+            if out is not None and core.updates_applied - last_ckpt >= cfg.train.checkpoint_interval:
+                last_ckpt = core.updates_applied
+                write_checkpoint(out, core, _run_counters(log))
+    except KeyboardInterrupt:
+        click.echo("interrupted: stopping workers and writing a checkpoint", err=True)
+    finally:
+        service.stopping.set()
+        for loop, th in zip(loops, threads):
+            loop.stop_event.set()
+            th.join(timeout=30)
+            loop.close()
+    line = log.flush(_server_stats(core))
+    if out is not None:
+        write_checkpoint(out, core, _run_counters(log))
+    log.close()
+    if errors:
+        raise errors[0]
+    return line
+
+
+def _server_stats(core: ParameterServerCore) -> dict:
+    c = core.counters()
+    return {"version": c["version"], "updates": c["updates_applied"],
+            "updates_rejected": sum(c["updates_rejected"].values()), "staleness_mean": c["staleness_mean"]}
+
+
+def _run_counters(log: RunLog) -> dict:
+    return {"env_steps": log.env_steps, "agent_steps": log.agent_steps, "episodes": log.episodes}
+
+
+@click.command("train")
+@training_options
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path), help="run directory")
+@click.option("--progress/--no-progress", default=True, help="show a progress bar")
+def train(preset, env_args, out, progress, **options):
+    """Train a team in one process (server core + worker threads)."""
+    try:
+        cfg = config_from_options(preset, env_args, options)
+        EnvShape.probe(cfg)  # an unknown env or bad env argument fails before anything is written
+        prepare_run_dir(out, cfg)
+    except (ConfigError, UnknownEnvError) as e:
+        raise UserError(str(e)) from None
+    except (TypeError, ValueError) as e:
+        raise UserError(f"environment {preset!r} rejected its arguments: {e}") from None
+    line = run_in_process(cfg, out, progress)
+    click.echo(f"done: {line['env_steps']} env steps, return {line.get('return_mean', float('nan')):.3f}, "
+               f"checkpoint in {out}")

@@ -1,0 +1,196 @@
+"""The one configuration tree of a run: checked once, saved as JSON with the run, sent to workers.
+
+Presets (``presets.toml``, one per row of the paper's Table 1) fill it; any flag overrides a
+preset value. ``Config.check()`` is the single place where a bad value becomes a ``ConfigError``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+class ConfigError(ValueError):
+    """A configuration value a user set is invalid (shown as one line, exit code 2)."""
+
+
+@dataclass
+class EnvConfig:
+    name: str = "hidden-reward"
+    """environment name from the registry (``a3c2 envs``)"""
+    kwargs: dict = field(default_factory=dict)
+    """constructor arguments of the environment (sizes, limits)"""
+
+
+@dataclass
+class ModelConfig:
+    size_x: int = 2
+    """layer-size modifier x: actor/critic hidden 20x and 10x units, communication hidden 10x"""
+    comm_channels: int = 20
+    """CC, the length of a message; 0 is independent A3C (no communication)"""
+    message: str = "tanh"
+    """message activation: tanh (continuous in [-1, 1]) or binary (sign, straight-through gradient)"""
+    sharing: str = "role"
+    """parameter groups: role (agents of one role share networks) or agent (one group per agent)"""
+    centralized_critic: bool = False
+    """train the critic on the global state V(state) instead of V(o) (beyond the paper)"""
+    actor_gru: bool = False
+    """a GRU layer in the actor, carried across steps of an episode (beyond the paper)"""
+
+
+@dataclass
+class ChannelConfig:
+    topology: str = "broadcast"
+    """who hears whom: broadcast (all), local (the environment's graph), unicast (agent i -> i+1)"""
+    per_receiver: bool = False
+    """each sender emits a distinct message for every receiver (instead of one message to all)"""
+    receive: str = "slots"
+    """receiver input: slots (one per possible sender), sum or mean of what was received"""
+    p_loss: float = 0.0
+    """probability that a message is dropped (the receiver gets rc_initial)"""
+    noise: float = 0.0
+    """standard deviation of Gaussian noise added to delivered message content"""
+    p_jumble: float = 0.0
+    """probability that a receiver gets the sum of its messages in place of the distinct ones"""
+    jumble: str = "sum"
+    """what a jumbled receiver gets in each delivered slot: sum or mean of its delivered messages"""
+    rc_initial: float = 0.0
+    """value of every entry of a message that was not received"""
+
+
+@dataclass
+class TrainConfig:
+    gamma: float = 0.95
+    """discount factor"""
+    lr: float = 1e-4
+    """Adam learning rate eta (default betas)"""
+    entropy_beta: float = 0.01
+    """entropy weight beta"""
+    value_coef: float = 0.5
+    """weight of the value loss"""
+    max_grad_norm: float = 5.0
+    """global gradient-norm clip of one push"""
+    t_max: int = 25
+    """steps per update"""
+    workers: int = 1
+    """worker loops (threads in-process, processes in distributed training)"""
+    envs_per_worker: int = 64
+    """B, vectorized environment copies per worker"""
+    max_steps: int = 2_000_000
+    """stop after this many env steps (all workers together)"""
+    max_time: float = 0.0
+    """stop after this many seconds (0: no limit)"""
+    seed: int = 0
+    """base seed; worker i uses seed + 1000 * i"""
+    log_interval: float = 5.0
+    """seconds between metrics lines"""
+    checkpoint_interval: int = 500
+    """updates between checkpoints"""
+    max_staleness: int = 1000
+    """pushes computed on parameters older than this many versions are refused"""
+
+
+@dataclass
+class Config:
+    preset: str = "hidden-reward"
+    env: EnvConfig = field(default_factory=EnvConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    channel: ChannelConfig = field(default_factory=ChannelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def check(self) -> "Config":
+        m, c, t = self.model, self.channel, self.train
+        _one_of("message", m.message, ("tanh", "binary"))
+        _one_of("sharing", m.sharing, ("role", "agent"))
+        _one_of("topology", c.topology, ("broadcast", "local", "unicast"))
+        _one_of("receive", c.receive, ("slots", "sum", "mean"))
+        _one_of("jumble", c.jumble, ("sum", "mean"))
+        if m.comm_channels < 0:
+            raise ConfigError(f"--comm-channels must be >= 0, got {m.comm_channels}")
+        if m.size_x < 1:
+            raise ConfigError(f"size_x must be >= 1, got {m.size_x}")
+        for name in ("p_loss", "p_jumble"):
+            p = getattr(c, name)
+            if not 0.0 <= p <= 1.0:
+                raise ConfigError(f"--{name.replace('_', '-')} must be a probability in [0, 1], got {p}")
+        if c.noise < 0:
+            raise ConfigError(f"--noise must be >= 0, got {c.noise}")
+        if c.per_receiver and c.receive != "slots":
+            raise ConfigError("per-receiver messages need receive=slots")
+        if not 0.0 <= t.gamma <= 1.0:
+            raise ConfigError(f"gamma must be in [0, 1], got {t.gamma}")
+        for name in ("lr", "t_max", "workers", "envs_per_worker", "max_steps"):
+            if getattr(t, name) <= 0:
+                raise ConfigError(f"{name} must be > 0, got {getattr(t, name)}")
+        if t.max_time < 0 or t.max_grad_norm <= 0 or t.entropy_beta < 0:
+            raise ConfigError("max_time and entropy_beta must be >= 0, max_grad_norm > 0")
+        return self
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Config":
+        try:
+            return cls(
+                preset=data["preset"],
+                env=EnvConfig(**data["env"]),
+                model=ModelConfig(**data["model"]),
+                channel=ChannelConfig(**data["channel"]),
+                train=TrainConfig(**data["train"]),
+            )
+        except (KeyError, TypeError) as e:
+            raise ConfigError(f"not a valid a3c2 config: {e}") from None
+
+
+def _one_of(name: str, value, allowed) -> None:
+    if value not in allowed:
+        raise ConfigError(f"{name} must be one of {', '.join(allowed)}; got {value!r}")
+
+
+def load_presets() -> dict[str, dict]:
+    text = (Path(__file__).parent / "presets.toml").read_text()
+    return tomllib.loads(text)
+
+
+def preset_names() -> list[str]:
+    return list(load_presets())
+
+
+# Keys of a preset row and where they go in the tree.
+_PRESET_FIELDS = {
+    "gamma": ("train", "gamma"), "lr": ("train", "lr"), "workers": ("train", "workers"),
+    "comm_channels": ("model", "comm_channels"), "size_x": ("model", "size_x"),
+    "topology": ("channel", "topology"), "receive": ("channel", "receive"),
+    "t_max": ("train", "t_max"), "envs_per_worker": ("train", "envs_per_worker"),
+}
+
+
+def config_from_preset(name: str, overrides: dict | None = None) -> Config:
+    """The preset's config with ``overrides`` ({"train.lr": 1e-3, ...}) applied; not yet checked."""
+    presets = load_presets()
+    if name not in presets:
+        raise ConfigError(f"unknown preset {name!r}; known: {', '.join(presets)}")
+    row = dict(presets[name])
+    cfg = Config(preset=name, env=EnvConfig(name=row.pop("env"), kwargs=dict(row.pop("env_kwargs", {}))))
+    row.pop("agents", None)  # documentation of Table 1; the environment's own size decides
+    for key, value in row.items():
+        section, attr = _PRESET_FIELDS[key]
+        setattr(getattr(cfg, section), attr, value)
+    for dotted, value in (overrides or {}).items():
+        set_field(cfg, dotted, value)
+    return cfg
+
+
+def set_field(cfg: Config, dotted: str, value) -> None:
+    section, attr = dotted.split(".")
+    target = getattr(cfg, section)
+    if not hasattr(target, attr):
+        raise ConfigError(f"unknown config field {dotted}")
+    setattr(target, attr, value)

@@ -1,0 +1,22 @@
+"""One rollout in, one clipped gradient per parameter out (the worker's learning step)."""
+
+from __future__ import annotations
+
+import torch
+
+from a3c2.channel import Channel
+from a3c2.config import TrainConfig
+from a3c2.loss import a3c2_loss
+from a3c2.rollout import Rollout
+from a3c2.team import Team
+
+
+def rollout_gradients(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig):
+    """Gradients of the A3C2 loss as numpy arrays {group: {name: array}}, and statistics."""
+    team.zero_grad(set_to_none=False)
+    parts = a3c2_loss(team, channel, ro, cfg)
+    parts.total.backward()
+    norm = torch.nn.utils.clip_grad_norm_(team.parameters(), cfg.max_grad_norm)
+    stats = parts.stats()
+    stats["loss/grad_norm"] = float(norm)
+    return team.grad_arrays(), stats

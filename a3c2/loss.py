@@ -1,0 +1,65 @@
+"""The A3C2 loss of one rollout, with the communication path made exact.
+
+Messages and policies are recomputed with autograd from the rollout's record, so one backward
+pass gives every network its gradient: the critic from the value loss, the actor from the policy
+loss and entropy, and the communication network through sc_t -> channel -> rc_{t+1} -> the
+receivers' policy loss at t+1 (the paper's dL_a/drc mapped back onto the senders).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from a3c2.channel import Channel
+from a3c2.config import TrainConfig
+from a3c2.returns import nstep_returns
+from a3c2.rollout import Rollout
+from a3c2.team import Team
+
+
+@dataclass
+class LossParts:
+    total: torch.Tensor
+    policy: torch.Tensor
+    value: torch.Tensor
+    entropy: torch.Tensor
+
+    def stats(self) -> dict[str, float]:
+        return {"loss/policy": float(self.policy), "loss/value": float(self.value), "loss/entropy": float(self.entropy)}
+
+
+def policy_logits(team: Team, channel: Channel, ro: Rollout) -> torch.Tensor:
+    """Logits [T, B, J, A] of every step, recomputed through the channel from stored draws."""
+    sent = team.messages(ro.send_obs)
+    rc = channel.receive(sent, ro.delivered, ro.noise, ro.jumbled)
+    obs = ro.obs[:-1]
+    if ro.hidden0 is None:
+        return team.logits(obs, rc)[0]
+    h, steps = ro.hidden0, []
+    for t in range(obs.shape[0]):
+        h = h * ro.keep_hidden[t].unsqueeze(-1)
+        logits_t, h = team.logits(obs[t], rc[t], h)
+        steps.append(logits_t)
+    return torch.stack(steps)
+
+
+def a3c2_loss(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig) -> LossParts:
+    logits = policy_logits(team, channel, ro)
+    values = team.values(ro.critic_in)  # [T+1, B, J]
+    # An agent absent at T (a car not yet entered) has no meaningful V(o_T): its value is unused,
+    # since its part has ended or it has no step in this rollout.
+    returns = nstep_returns(ro.rewards, ro.ended, values[-1].detach(), cfg.gamma)
+    advantage = returns - values[:-1]
+    log_probs = torch.log_softmax(logits, dim=-1)
+    taken = log_probs.gather(-1, ro.actions.unsqueeze(-1)).squeeze(-1)
+    probs = log_probs.exp()
+    entropy = -torch.where(probs > 0, probs * log_probs, torch.zeros_like(probs)).sum(-1)
+    mask = ro.alive
+    n = mask.sum().clamp(min=1.0)
+    policy = -(taken * advantage.detach() * mask).sum() / n
+    value = (advantage.pow(2) * mask).sum() / n
+    mean_entropy = (entropy * mask).sum() / n
+    total = policy + cfg.value_coef * value - cfg.entropy_beta * mean_entropy
+    return LossParts(total, policy.detach(), value.detach(), mean_entropy.detach())

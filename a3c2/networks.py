@@ -1,0 +1,85 @@
+"""The three networks of a parameter group: actor pi(a | o, rc), critic V(o) and communication M(o).
+
+Sizes follow Table 1 of the paper: actor and critic have hidden layers of 20x and 10x ReLU
+units, the communication network one hidden layer of 10x ReLU units and CC outputs (tanh, or
+binary with a straight-through gradient). Glorot (Xavier uniform) weights, zero biases.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+
+def glorot_mlp(sizes: list[int]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+        linear = nn.Linear(n_in, n_out)
+        nn.init.xavier_uniform_(linear.weight)
+        nn.init.zeros_(linear.bias)
+        layers.append(linear)
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+def binary_straight_through(x: torch.Tensor) -> torch.Tensor:
+    """Bits in {-1, +1} forward; the gradient of tanh backward (so messages stay trainable)."""
+    soft = torch.tanh(x)
+    hard = torch.where(soft >= 0, torch.ones_like(soft), -torch.ones_like(soft))
+    return soft + (hard - soft).detach()
+
+
+@dataclass(frozen=True)
+class GroupSpec:
+    """What a group's networks must fit: its agents and their sizes."""
+
+    name: str
+    agents: tuple[int, ...]
+    obs_dim: int
+    num_actions: int
+    critic_dim: int  # obs_dim, or the state size for a centralized critic
+    rc_dim: int  # size of the received-communication input
+    message_dim: int  # outputs of the communication network (CC, or CC per receiver)
+
+
+class GroupNets(nn.Module):
+    def __init__(self, spec: GroupSpec, size_x: int, message: str = "tanh", actor_gru: bool = False):
+        super().__init__()
+        self.spec = spec
+        self.message = message
+        self.actor_gru = actor_gru
+        h1, h2, hc = 20 * size_x, 10 * size_x, 10 * size_x
+        if actor_gru:
+            self.actor_body = glorot_mlp([spec.obs_dim + spec.rc_dim, h1])
+            self.actor_gru_cell = nn.GRUCell(h1, h2)
+            self.actor_head = glorot_mlp([h2, spec.num_actions])
+        else:
+            self.actor = glorot_mlp([spec.obs_dim + spec.rc_dim, h1, h2, spec.num_actions])
+        self.critic = glorot_mlp([spec.critic_dim, h1, h2, 1])
+        self.comm = glorot_mlp([spec.obs_dim, hc, spec.message_dim]) if spec.message_dim > 0 else None
+
+    @property
+    def gru_size(self) -> int:
+        return self.actor_gru_cell.hidden_size if self.actor_gru else 0
+
+    def messages(self, obs: torch.Tensor) -> torch.Tensor:
+        """Outgoing messages [..., message_dim] for observations [..., obs_dim]."""
+        raw = self.comm(obs)
+        return binary_straight_through(raw) if self.message == "binary" else torch.tanh(raw)
+
+    def logits(self, obs: torch.Tensor, rc: torch.Tensor, hidden: torch.Tensor | None = None):
+        """Action logits (and the next GRU state when the actor has one)."""
+        x = torch.cat([obs, rc], dim=-1) if rc.shape[-1] else obs
+        if not self.actor_gru:
+            return self.actor(x), None
+        z = torch.relu(self.actor_body(x))
+        shape = z.shape[:-1]
+        h = self.actor_gru_cell(z.reshape(-1, z.shape[-1]), hidden.reshape(-1, self.gru_size))
+        h = h.reshape(*shape, self.gru_size)
+        return self.actor_head(h), h
+
+    def value(self, critic_in: torch.Tensor) -> torch.Tensor:
+        return self.critic(critic_in).squeeze(-1)

@@ -1,0 +1,157 @@
+"""Acting in B vectorized environments with a team's local networks, and the record it leaves.
+
+The record holds what the loss needs to recompute every message and policy with autograd:
+observations, actions, rewards, who was present, and the channel's delivery draws (masks, noise,
+jumble). The message an agent sends at the last step of a rollout is received at the first step
+of the next one; the collector carries that send (its observation and draws) over, so the next
+rollout recomputes it with the parameters it acts with (one-step overlap).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from a3c2.channel import Channel, ChannelDraws, draw, silent_draws
+from a3c2.config import Config
+from a3c2.team import Team
+
+
+@dataclass
+class Rollout:
+    obs: torch.Tensor  # [T+1, B, J, D]: acted on at 0..T-1; obs[T] bootstraps
+    critic_in: torch.Tensor  # [T+1, B, J, C]: obs, or the global state for a centralized critic
+    send_obs: torch.Tensor  # [T, B, J, D]: observations whose messages arrive at steps 0..T-1
+    delivered: torch.Tensor  # [T, B, Jr, Js]: delivery of the messages arriving at step t
+    noise: torch.Tensor | None  # [T, B, Jr, Js, CC]
+    jumbled: torch.Tensor | None  # [T, B, Jr]
+    actions: torch.Tensor  # [T, B, J] int64
+    rewards: torch.Tensor  # [T, B, J]
+    ended: torch.Tensor  # [T, B, J] 1.0 where the agent's part ended at that step
+    alive: torch.Tensor  # [T, B, J] 1.0 where the agent acted
+    keep_hidden: torch.Tensor | None  # [T, B, J] 1.0 where the GRU state carries over into step t
+    hidden0: torch.Tensor | None  # [B, J, H] GRU state entering step 0 (before keep_hidden[0])
+    episodes: list[dict] = field(default_factory=list)  # episodes that finished in this rollout
+    messages_attempted: int = 0
+    messages_lost: int = 0
+
+    @property
+    def env_steps(self) -> int:
+        return self.actions.shape[0] * self.actions.shape[1]
+
+    @property
+    def agent_steps(self) -> int:
+        return int(self.alive.sum().item())
+
+
+def sample_actions(logits: torch.Tensor, generator: torch.Generator, greedy: bool = False) -> torch.Tensor:
+    """One action per row of logits [..., A] (padding at -inf is never picked), Gumbel-max."""
+    if greedy:
+        return logits.argmax(-1)
+    u = torch.rand(logits.shape, generator=generator).clamp_(min=1e-20)
+    return (logits - torch.log(-torch.log(u))).argmax(-1)
+
+
+class RolloutCollector:
+    """Steps a VecEnv with a team and records rollouts of t_max steps."""
+
+    def __init__(self, cfg: Config, team: Team, vec, seed: int, greedy: bool = False):
+        self.cfg, self.team, self.vec, self.greedy = cfg, team, vec, greedy
+        self.cc = cfg.model.comm_channels
+        self.channel = Channel(cfg.channel, vec.num_agents, self.cc)
+        self.rng = np.random.default_rng(seed)
+        self.gen = torch.Generator().manual_seed(seed)
+        self.centralized = cfg.model.centralized_critic
+        first = vec.reset(seed)
+        b, j = vec.num_envs, vec.num_agents
+        self.obs, self.alive, self.graph = first.obs, first.alive, first.graph
+        self.prev_send_obs = np.zeros_like(first.obs)
+        self.prev_draws = silent_draws(b, j)
+        self.hidden = torch.zeros(b, j, team.gru_size) if team.gru_size else None
+        self.keep = np.zeros((b, j), np.float32)
+        self.messages_delivered = 0
+
+    def _critic_input(self, obs: np.ndarray) -> np.ndarray:
+        if not self.centralized:
+            return obs
+        state = self.vec.state()
+        return np.broadcast_to(state[:, None, :], (*obs.shape[:2], state.shape[-1]))
+
+    @torch.no_grad()
+    def collect(self, t_max: int) -> Rollout:
+        vec, team, channel = self.vec, self.team, self.channel
+        b, j, d = self.obs.shape
+        obs_buf = np.zeros((t_max + 1, b, j, d), np.float32)
+        critic_buf = np.zeros((t_max + 1, b, j, self._critic_input(self.obs).shape[-1]), np.float32)
+        send_buf = np.zeros((t_max, b, j, d), np.float32)
+        deliv_buf = np.zeros((t_max, b, j, j), np.float32)
+        noise_buf = np.zeros((t_max, b, j, j, self.cc), np.float32) if self.cfg.channel.noise > 0 and self.cc else None
+        jumble_buf = np.zeros((t_max, b, j), bool) if self.cfg.channel.p_jumble > 0 else None
+        act_buf = np.zeros((t_max, b, j), np.int64)
+        rew_buf = np.zeros((t_max, b, j), np.float32)
+        end_buf = np.zeros((t_max, b, j), np.float32)
+        alive_buf = np.zeros((t_max, b, j), np.float32)
+        keep_buf = np.zeros((t_max, b, j), np.float32) if self.hidden is not None else None
+        hidden0 = self.hidden.clone() if self.hidden is not None else None
+        episodes, attempted, lost = [], 0, 0
+
+        send_buf[0] = self.prev_send_obs
+        self._store_draws(0, self.prev_draws, deliv_buf, noise_buf, jumble_buf)
+        # The message arriving at step 0 is recomputed with the parameters this rollout acts with.
+        rc = self._receive(team.messages(torch.from_numpy(self.prev_send_obs)), self.prev_draws)
+        for t in range(t_max):
+            obs_buf[t] = self.obs
+            critic_buf[t] = self._critic_input(self.obs)
+            alive_buf[t] = self.alive
+            o = torch.from_numpy(self.obs)
+            h = None
+            if self.hidden is not None:
+                keep_buf[t] = self.keep
+                h = self.hidden * torch.from_numpy(self.keep).unsqueeze(-1)
+            sent = team.messages(o)
+            logits, h = team.logits(o, rc, h)
+            actions = sample_actions(logits, self.gen, self.greedy).numpy()
+            actions = np.where(self.alive, actions, 0)
+            step = vec.step(actions)
+            act_buf[t], rew_buf[t], end_buf[t] = actions, step.rewards, step.agent_done
+            draws = draw(self.cfg.channel, self.rng, self.cc, self.graph, self.alive, step.alive, ~step.done)
+            attempted += draws.attempted
+            lost += draws.lost
+            if t + 1 < t_max:
+                send_buf[t + 1] = self.obs
+                self._store_draws(t + 1, draws, deliv_buf, noise_buf, jumble_buf)
+            else:
+                self.prev_send_obs, self.prev_draws = self.obs, draws
+            rc = self._receive(sent, draws)
+            if self.hidden is not None:
+                self.hidden = h
+                self.keep = (self.alive & step.alive & ~step.done[:, None]).astype(np.float32)
+            self.obs, self.alive, self.graph = step.obs, step.alive, step.graph
+            episodes += step.episodes
+        obs_buf[t_max] = self.obs
+        critic_buf[t_max] = self._critic_input(self.obs)
+        as_t = torch.from_numpy
+        return Rollout(
+            obs=as_t(obs_buf), critic_in=as_t(critic_buf), send_obs=as_t(send_buf), delivered=as_t(deliv_buf),
+            noise=as_t(noise_buf) if noise_buf is not None else None,
+            jumbled=as_t(jumble_buf) if jumble_buf is not None else None,
+            actions=as_t(act_buf), rewards=as_t(rew_buf), ended=as_t(end_buf), alive=as_t(alive_buf),
+            keep_hidden=as_t(keep_buf) if keep_buf is not None else None, hidden0=hidden0,
+            episodes=episodes, messages_attempted=attempted, messages_lost=lost,
+        )
+
+    def _receive(self, sent: torch.Tensor, draws: ChannelDraws) -> torch.Tensor:
+        return self.channel.receive(
+            sent, torch.from_numpy(draws.delivered),
+            torch.from_numpy(draws.noise) if draws.noise is not None else None,
+            torch.from_numpy(draws.jumbled) if draws.jumbled is not None else None)
+
+    @staticmethod
+    def _store_draws(t, draws: ChannelDraws, deliv_buf, noise_buf, jumble_buf) -> None:
+        deliv_buf[t] = draws.delivered
+        if noise_buf is not None and draws.noise is not None:
+            noise_buf[t] = draws.noise
+        if jumble_buf is not None and draws.jumbled is not None:
+            jumble_buf[t] = draws.jumbled

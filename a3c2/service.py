@@ -1,0 +1,62 @@
+"""The interface between a worker loop and the parameter server, whatever carries it.
+
+In-process the worker calls the server core directly; over Zenoh the same calls become a query
+on ``ps/update`` / ``ps/params``. Both sides see only these plain records (numpy arrays).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+Arrays = dict[str, dict[str, np.ndarray]]  # {group: {tensor name: array}}
+
+
+@dataclass
+class Snapshot:
+    version: int
+    params: Arrays
+
+
+@dataclass
+class GradientPush:
+    worker: str
+    push_id: int  # numbered per worker from 1, so a retried push is never applied twice
+    base_version: int  # the parameter version the gradients were computed on
+    grads: Arrays
+    want_params: bool = True
+
+
+@dataclass
+class PushReply:
+    accepted: bool
+    version: int
+    params: Arrays | None = None  # the newest parameters when asked for
+    error: str = ""  # a stable code when refused: stale, duplicate, bad_shape, not_finite, ...
+    detail: str = ""
+    stop: bool = False  # the run is over: the worker should exit
+
+
+@dataclass
+class WorkerReport:
+    """What a worker publishes after each rollout: throughput, episodes and losses."""
+
+    worker: str
+    env_steps: int
+    agent_steps: int
+    episodes: list[dict] = field(default_factory=list)
+    losses: dict[str, float] = field(default_factory=dict)
+    messages_attempted: int = 0
+    messages_lost: int = 0
+
+
+class ParameterService(Protocol):
+    def config(self) -> dict: ...
+
+    def fetch(self) -> Snapshot: ...
+
+    def push(self, push: GradientPush) -> PushReply: ...
+
+    def report(self, report: WorkerReport) -> None: ...

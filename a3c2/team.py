@@ -1,0 +1,110 @@
+"""A team: the parameter groups' networks and which agent uses which group.
+
+Every call takes arrays over all J agents ([..., J, ...]) and routes each agent's slice to its
+group's networks, so the rollout and the loss never loop over agents. With inter-agent sharing
+(the default for homogeneous teams) there is one group and no routing at all.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from a3c2.channel import message_dim, rc_dim
+from a3c2.config import Config
+from a3c2.networks import GroupNets, GroupSpec
+
+
+def group_specs(cfg: Config, num_agents: int, roles, obs_dims, num_actions, state_dim: int) -> list[GroupSpec]:
+    """Groups by role (agents of a role share networks) or one per agent."""
+    if cfg.model.sharing == "agent":
+        keys = [f"agent{j}" for j in range(num_agents)]
+    else:
+        keys = list(roles)
+    cc = cfg.model.comm_channels
+    specs = []
+    for key in dict.fromkeys(keys):
+        members = tuple(j for j in range(num_agents) if keys[j] == key)
+        dims = {obs_dims[j] for j in members}
+        acts = {num_actions[j] for j in members}
+        if len(dims) != 1 or len(acts) != 1:
+            raise ValueError(f"agents of group {key!r} differ in observation or action size")
+        obs_dim = dims.pop()
+        specs.append(GroupSpec(
+            name=key, agents=members, obs_dim=obs_dim, num_actions=acts.pop(),
+            critic_dim=state_dim if cfg.model.centralized_critic else obs_dim,
+            rc_dim=rc_dim(cfg.channel, num_agents, cc), message_dim=message_dim(cfg.channel, num_agents, cc),
+        ))
+    return specs
+
+
+class Team(torch.nn.Module):
+    def __init__(self, cfg: Config, specs: list[GroupSpec], num_agents: int):
+        super().__init__()
+        self.specs = specs
+        self.num_agents = num_agents
+        self.groups = torch.nn.ModuleDict(
+            {s.name: GroupNets(s, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru) for s in specs})
+        self.max_actions = max(s.num_actions for s in specs)
+        self.message_dim = specs[0].message_dim
+        self.gru_size = next(iter(self.groups.values())).gru_size
+        self.single = len(specs) == 1
+        self._index = [torch.tensor(s.agents) for s in specs]
+        order = np.concatenate([s.agents for s in specs])
+        self._inverse = torch.from_numpy(np.argsort(order))
+
+    def messages(self, obs: torch.Tensor) -> torch.Tensor:
+        """[..., J, D] -> [..., J, message_dim]."""
+        if self.message_dim == 0:
+            return obs.new_zeros(*obs.shape[:-1], 0)
+        if self.single:
+            s = self.specs[0]
+            return self.groups[s.name].messages(obs[..., : s.obs_dim])
+        outs = [self.groups[s.name].messages(obs.index_select(-2, idx)[..., : s.obs_dim])
+                for s, idx in zip(self.specs, self._index)]
+        return torch.cat(outs, dim=-2).index_select(-2, self._inverse)
+
+    def logits(self, obs: torch.Tensor, rc: torch.Tensor, hidden: torch.Tensor | None = None):
+        """[..., J, D], [..., J, rc] -> logits [..., J, max_actions] (padding at -inf), next hidden."""
+        if self.single:
+            s = self.specs[0]
+            return self.groups[s.name].logits(obs[..., : s.obs_dim], rc, hidden)
+        outs, hiddens = [], []
+        for s, idx in zip(self.specs, self._index):
+            h = hidden.index_select(-2, idx) if hidden is not None else None
+            lg, h2 = self.groups[s.name].logits(obs.index_select(-2, idx)[..., : s.obs_dim], rc.index_select(-2, idx), h)
+            if lg.shape[-1] < self.max_actions:
+                lg = torch.nn.functional.pad(lg, (0, self.max_actions - lg.shape[-1]), value=float("-inf"))
+            outs.append(lg)
+            hiddens.append(h2)
+        logits = torch.cat(outs, dim=-2).index_select(-2, self._inverse)
+        h_next = torch.cat(hiddens, dim=-2).index_select(-2, self._inverse) if hidden is not None else None
+        return logits, h_next
+
+    def values(self, critic_in: torch.Tensor) -> torch.Tensor:
+        """[..., J, C] -> [..., J] (C = obs size, or state size broadcast to every agent)."""
+        if self.single:
+            s = self.specs[0]
+            return self.groups[s.name].value(critic_in[..., : s.critic_dim])
+        outs = [self.groups[s.name].value(critic_in.index_select(-2, idx)[..., : s.critic_dim])
+                for s, idx in zip(self.specs, self._index)]
+        return torch.cat(outs, dim=-1).index_select(-1, self._inverse)
+
+    # --- parameters as numpy (the wire and checkpoints see only this) ---------------------
+    def param_arrays(self) -> dict[str, dict[str, np.ndarray]]:
+        return {g: {n: p.detach().numpy().copy() for n, p in nets.named_parameters()}
+                for g, nets in self.groups.items()}
+
+    def grad_arrays(self) -> dict[str, dict[str, np.ndarray]]:
+        return {g: {n: (p.grad.numpy().copy() if p.grad is not None else np.zeros(p.shape, np.float32))
+                    for n, p in nets.named_parameters()} for g, nets in self.groups.items()}
+
+    def load_param_arrays(self, arrays: dict[str, dict[str, np.ndarray]]) -> None:
+        with torch.no_grad():
+            for g, nets in self.groups.items():
+                for n, p in nets.named_parameters():
+                    p.copy_(torch.from_numpy(np.asarray(arrays[g][n])))
+
+    def shapes(self) -> dict[str, dict[str, tuple[tuple[int, ...], str]]]:
+        return {g: {n: (tuple(p.shape), "float32") for n, p in nets.named_parameters()}
+                for g, nets in self.groups.items()}

@@ -1,0 +1,30 @@
+"""Writing and restoring the server's state as a checkpoint (safetensors + JSON, atomic)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from a3c2.checkpoint import load_checkpoint, save_checkpoint
+from a3c2.trained_team import CHECKPOINT_DIR
+from parameter_server.core import ParameterServerCore
+
+
+def write_checkpoint(run_dir: Path, core: ParameterServerCore, counters: dict) -> None:
+    meta = {
+        "env": core.cfg.env.name,
+        "preset": core.cfg.preset,
+        "config": core.cfg.to_dict(),
+        "version": core.version,
+        "updates_applied": core.updates_applied,
+        "counters": counters,
+    }
+    save_checkpoint(Path(run_dir) / CHECKPOINT_DIR, core.state_tensors(), meta)
+
+
+def restore_checkpoint(run_dir: Path, core: ParameterServerCore) -> dict:
+    """Load parameters, Adam state, version and counters into ``core``; returns the meta."""
+    tensors, meta = load_checkpoint(Path(run_dir) / CHECKPOINT_DIR)
+    if meta.get("env") != core.cfg.env.name:
+        raise ValueError(f"checkpoint was trained on {meta.get('env')!r}, not {core.cfg.env.name!r}")
+    core.load_state_tensors(tensors, int(meta["version"]), int(meta["updates_applied"]))
+    return meta

@@ -1,0 +1,154 @@
+"""The parameter server's core: global networks, Adam, validation and versioning. No networking.
+
+A push is applied once or refused with a code, never partly: it is validated in full (names,
+shapes, dtypes, finite values, staleness, numbering) before anything touches the parameters.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import Counter
+
+import numpy as np
+import torch
+
+from a3c2.config import Config
+from a3c2.service import Arrays, GradientPush, PushReply, Snapshot
+from a3c2.team_builder import EnvShape, build_team
+
+
+class PushRefused(Exception):
+    def __init__(self, code: str, detail: str):
+        super().__init__(f"{code}: {detail}")
+        self.code, self.detail = code, detail
+
+
+class ParameterServerCore:
+    def __init__(self, cfg: Config, shape: EnvShape, seed: int | None = None):
+        self.cfg, self.shape = cfg, shape
+        self.team = build_team(cfg, shape, cfg.train.seed if seed is None else seed)
+        self.optimizer = torch.optim.Adam(self.team.parameters(), lr=cfg.train.lr)
+        self._params = {g: dict(nets.named_parameters()) for g, nets in self.team.groups.items()}
+        self.expected = self.team.shapes()
+        self.version = 0
+        self.updates_applied = 0
+        self.rejected: Counter[str] = Counter()
+        self.staleness_sum = 0
+        self.staleness_max = 0
+        self.last_push: dict[str, int] = {}
+        self._lock = threading.Lock()
+        self._snapshot: Snapshot | None = None
+
+    def snapshot(self) -> Snapshot:
+        """The current parameters; one copy per version, shared by every reader of that version."""
+        with self._lock:
+            return self._snapshot_locked()
+
+    def _snapshot_locked(self) -> Snapshot:
+        if self._snapshot is None or self._snapshot.version != self.version:
+            self._snapshot = Snapshot(self.version, self.team.param_arrays())
+        return self._snapshot
+
+    def push(self, push: GradientPush) -> PushReply:
+        with self._lock:
+            try:
+                staleness = self._validate(push)
+            except PushRefused as refused:
+                self.rejected[refused.code] += 1
+                params = self._snapshot_locked().params if push.want_params else None
+                return PushReply(False, self.version, params, refused.code, refused.detail)
+            self._apply(push.grads)
+            self.last_push[push.worker] = push.push_id
+            self.staleness_sum += staleness
+            self.staleness_max = max(self.staleness_max, staleness)
+            params = self._snapshot_locked().params if push.want_params else None
+            return PushReply(True, self.version, params)
+
+    def _validate(self, push: GradientPush) -> int:
+        if push.push_id <= self.last_push.get(push.worker, 0):
+            raise PushRefused("duplicate", f"push {push.push_id} of {push.worker} was already applied")
+        if push.base_version > self.version or push.base_version < 0:
+            raise PushRefused("bad_version", f"base version {push.base_version} is not one this server issued")
+        staleness = self.version - push.base_version
+        if staleness > self.cfg.train.max_staleness:
+            raise PushRefused("stale", f"computed on version {push.base_version}, {staleness} behind")
+        check_arrays(push.grads, self.expected)
+        return staleness
+
+    def _apply(self, grads: Arrays) -> None:
+        for g, named in self._params.items():
+            for n, p in named.items():
+                p.grad = torch.from_numpy(np.ascontiguousarray(grads[g][n], dtype=np.float32))
+        self.optimizer.step()
+        self.version += 1
+        self.updates_applied += 1
+
+    def counters(self) -> dict:
+        with self._lock:
+            applied = max(self.updates_applied, 1)
+            return {
+                "version": self.version,
+                "updates_applied": self.updates_applied,
+                "updates_rejected": dict(self.rejected),
+                "staleness_mean": self.staleness_sum / applied,
+                "staleness_max": self.staleness_max,
+            }
+
+    # --- checkpoint state ---------------------------------------------------------------
+    def state_tensors(self) -> dict[str, np.ndarray]:
+        """Parameters and Adam moments as flat named arrays (for safetensors)."""
+        with self._lock:
+            out = {}
+            for g, named in self._params.items():
+                for n, p in named.items():
+                    out[f"params/{g}/{n}"] = p.detach().numpy().copy()
+                    st = self.optimizer.state.get(p)
+                    if st:
+                        out[f"adam/{g}/{n}/exp_avg"] = st["exp_avg"].numpy().copy()
+                        out[f"adam/{g}/{n}/exp_avg_sq"] = st["exp_avg_sq"].numpy().copy()
+                        out[f"adam/{g}/{n}/step"] = np.asarray(float(st["step"]), np.float64)
+            return out
+
+    def load_state_tensors(self, tensors: dict[str, np.ndarray], version: int, updates: int) -> None:
+        with self._lock:
+            with torch.no_grad():
+                for g, named in self._params.items():
+                    for n, p in named.items():
+                        key = f"params/{g}/{n}"
+                        if key not in tensors or tuple(tensors[key].shape) != tuple(p.shape):
+                            raise ValueError(f"checkpoint has no tensor {key} of shape {tuple(p.shape)}")
+                        p.copy_(torch.from_numpy(np.array(tensors[key], np.float32)))
+                        if f"adam/{g}/{n}/exp_avg" in tensors:
+                            self.optimizer.state[p] = {
+                                "step": torch.tensor(float(tensors[f"adam/{g}/{n}/step"])),
+                                "exp_avg": torch.from_numpy(np.array(tensors[f"adam/{g}/{n}/exp_avg"], np.float32)),
+                                "exp_avg_sq": torch.from_numpy(np.array(tensors[f"adam/{g}/{n}/exp_avg_sq"], np.float32)),
+                            }
+            self.version, self.updates_applied = version, updates
+            self._snapshot = None
+
+
+def check_arrays(grads: Arrays, expected: dict) -> None:
+    """Refuse anything but exactly the expected groups and tensors, float32, finite."""
+    if not isinstance(grads, dict):
+        raise PushRefused("malformed", "gradients must be a map of groups")
+    for g in grads:
+        if g not in expected:
+            raise PushRefused("unknown_group", f"unknown group {g!r}")
+    for g, tensors in expected.items():
+        got = grads.get(g)
+        if not isinstance(got, dict):
+            raise PushRefused("missing_tensor", f"group {g!r} is missing")
+        for n in got:
+            if n not in tensors:
+                raise PushRefused("unknown_tensor", f"unknown tensor {g}/{n}")
+        for n, (shape, dtype) in tensors.items():
+            arr = got.get(n)
+            if arr is None:
+                raise PushRefused("missing_tensor", f"tensor {g}/{n} is missing")
+            if not isinstance(arr, np.ndarray) or arr.dtype != np.dtype(dtype):
+                raise PushRefused("bad_dtype", f"{g}/{n} must be {dtype}")
+            if tuple(arr.shape) != tuple(shape):
+                raise PushRefused("bad_shape", f"{g}/{n} has shape {tuple(arr.shape)}, expected {tuple(shape)}")
+            if not np.isfinite(arr).all():
+                raise PushRefused("not_finite", f"{g}/{n} holds NaN or Inf")

@@ -1,0 +1,51 @@
+"""Small hand-built teams and rollouts for the algorithm tests (float64 for finite differences)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from a3c2.channel import Channel
+from a3c2.config import Config
+from a3c2.rollout import Rollout
+from a3c2.team import Team, group_specs
+
+
+def tiny_config(cc=2, sharing="agent", **channel) -> Config:
+    cfg = Config()
+    cfg.model.comm_channels = cc
+    cfg.model.size_x = 1
+    cfg.model.sharing = sharing
+    for key, value in channel.items():
+        setattr(cfg.channel, key, value)
+    cfg.train.gamma = 0.9
+    return cfg.check()
+
+
+def tiny_team(cfg: Config, num_agents=3, obs_dim=2, num_actions=3, seed=0) -> tuple[Team, Channel]:
+    torch.manual_seed(seed)
+    specs = group_specs(cfg, num_agents, ("agent",) * num_agents, (obs_dim,) * num_agents,
+                        (num_actions,) * num_agents, 0)
+    team = Team(cfg, specs, num_agents).double()
+    return team, Channel(cfg.channel, num_agents, cfg.model.comm_channels)
+
+
+def tiny_rollout(cfg: Config, t=4, b=2, j=3, d=2, a=3, seed=0, delivered=None, jumbled=None, noise=False) -> Rollout:
+    rng = np.random.default_rng(seed)
+    cc = cfg.model.comm_channels
+    obs = torch.from_numpy(rng.normal(size=(t + 1, b, j, d)))
+    if delivered is None:
+        delivered = (rng.random((t, b, j, j)) < 0.7).astype(np.float64)
+        delivered[:, :, np.arange(j), np.arange(j)] = 0.0
+    ended = np.zeros((t, b, j))
+    ended[1, 0, :] = 1.0  # copy 0's episode ends after step 1
+    return Rollout(
+        obs=obs, critic_in=obs, send_obs=torch.from_numpy(rng.normal(size=(t, b, j, d))),
+        delivered=torch.as_tensor(delivered, dtype=torch.float64),
+        noise=torch.from_numpy(rng.normal(size=(t, b, j, j, cc)) * 0.1) if noise else None,
+        jumbled=None if jumbled is None else torch.as_tensor(jumbled),
+        actions=torch.from_numpy(rng.integers(0, a, (t, b, j))),
+        rewards=torch.from_numpy(rng.normal(size=(t, b, j))),
+        ended=torch.from_numpy(ended), alive=torch.ones(t, b, j, dtype=torch.float64),
+        keep_hidden=None, hidden0=None,
+    )

@@ -1,0 +1,113 @@
+"""The communication gradient: exact against finite differences, and where it must be zero."""
+
+import numpy as np
+import pytest
+import torch
+
+from a3c2.loss import a3c2_loss
+from tests.algo_fixtures import tiny_config, tiny_rollout, tiny_team
+
+
+def comm_params(team, group):
+    return list(team.groups[group].comm.parameters())
+
+
+def loss_value(team, channel, ro, cfg):
+    return float(a3c2_loss(team, channel, ro, cfg.train).total.detach())
+
+
+def finite_difference_check(team, channel, ro, cfg, group, n_entries=12, eps=1e-6):
+    team.zero_grad()
+    a3c2_loss(team, channel, ro, cfg.train).total.backward()
+    rng = np.random.default_rng(1)
+    checked = 0
+    for p in comm_params(team, group):
+        flat = p.data.view(-1)
+        for i in rng.choice(flat.numel(), size=min(n_entries, flat.numel()), replace=False):
+            old = flat[i].item()
+            flat[i] = old + eps
+            up = loss_value(team, channel, ro, cfg)
+            flat[i] = old - eps
+            down = loss_value(team, channel, ro, cfg)
+            flat[i] = old
+            numeric = (up - down) / (2 * eps)
+            assert p.grad.view(-1)[i].item() == pytest.approx(numeric, rel=1e-4, abs=1e-8)
+            checked += 1
+    return checked
+
+
+@pytest.mark.parametrize("channel", [
+    {}, {"receive": "sum"}, {"receive": "mean"}, {"per_receiver": True}, {"noise": 0.3},
+])
+def test_comm_gradient_matches_finite_differences(channel):
+    cfg = tiny_config(**channel)
+    team, ch = tiny_team(cfg)
+    ro = tiny_rollout(cfg, noise=cfg.channel.noise > 0)
+    for group in team.groups:
+        assert finite_difference_check(team, ch, ro, cfg, group) > 0
+    grads = [p.grad.abs().sum().item() for p in comm_params(team, "agent0")]
+    assert sum(grads) > 0, "the actor loss must reach the sender's communication network"
+
+
+def test_comm_gradient_exact_with_jumble():
+    cfg = tiny_config(p_jumble=0.5)
+    team, ch = tiny_team(cfg)
+    jumbled = np.zeros((4, 2, 3), bool)
+    jumbled[1:, :, 1] = True
+    ro = tiny_rollout(cfg, jumbled=jumbled)
+    assert finite_difference_check(team, ch, ro, cfg, "agent2") > 0
+
+
+def test_lost_messages_carry_no_gradient():
+    cfg = tiny_config()
+    team, ch = tiny_team(cfg)
+    delivered = np.ones((4, 2, 3, 3))
+    delivered[:, :, np.arange(3), np.arange(3)] = 0
+    delivered[:, :, :, 1] = 0.0  # every message of agent 1 is lost
+    ro = tiny_rollout(cfg, delivered=delivered)
+    a3c2_loss(team, ch, ro, cfg.train).total.backward()
+    assert all(p.grad.abs().max().item() == 0.0 for p in comm_params(team, "agent1"))
+    assert any(p.grad.abs().max().item() > 0.0 for p in comm_params(team, "agent0"))
+
+
+def test_cc_zero_is_independent_a3c():
+    cfg = tiny_config(cc=0)
+    team, ch = tiny_team(cfg)
+    assert all(nets.comm is None for nets in team.groups.values())
+    ro = tiny_rollout(cfg)
+    a3c2_loss(team, ch, ro, cfg.train).total.backward()
+    first_layer = team.groups["agent0"].actor[0]
+    assert first_layer.in_features == 2  # observation only, no message input
+    assert first_layer.weight.grad.abs().sum() > 0
+
+
+def test_jumble_sum_gives_every_sender_the_gradient():
+    cfg = tiny_config(p_jumble=1.0)
+    _, ch = tiny_team(cfg)
+    sent = torch.randn(3, 2, dtype=torch.float64, requires_grad=True)  # [Js, CC]
+    delivered = torch.ones(3, 3, dtype=torch.float64) - torch.eye(3, dtype=torch.float64)
+    jumbled = torch.tensor([True, False, False])
+    rc = ch.receive(sent, delivered, None, jumbled)  # [Jr, 2 slots * CC]
+    # Receiver 0 was jumbled: both of its slots hold the sum of senders 1 and 2.
+    torch.testing.assert_close(rc[0, :2], sent[1] + sent[2])
+    torch.testing.assert_close(rc[0, 2:], sent[1] + sent[2])
+    rc[0, :2].sum().backward()  # a loss on receiver 0's first slot only
+    assert sent.grad[1].abs().sum() > 0 and sent.grad[2].abs().sum() > 0
+    assert sent.grad[0].abs().sum() == 0
+
+
+def test_per_receiver_slot_gradient_reaches_only_its_sender():
+    cfg = tiny_config(per_receiver=True)
+    _, ch = tiny_team(cfg)
+    j, cc = 3, 2
+    sent = torch.randn(j, (j - 1) * cc, dtype=torch.float64, requires_grad=True)
+    delivered = torch.ones(j, j, dtype=torch.float64) - torch.eye(j, dtype=torch.float64)
+    rc = ch.receive(sent, delivered)  # [Jr, (J-1) * CC]
+    # Receiver 2's first slot is sender 0; sender 0's message for receiver 2 is its part k=1.
+    torch.testing.assert_close(rc[2, :cc], sent[0, cc:2 * cc])
+    rc[2, :cc].sum().backward()
+    grad = sent.grad.view(j, j - 1, cc)
+    assert grad[0, 1].abs().sum() > 0
+    mask = torch.ones_like(grad, dtype=torch.bool)
+    mask[0, 1] = False
+    assert grad[mask].abs().sum() == 0

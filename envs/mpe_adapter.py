@@ -1,0 +1,183 @@
+"""The PettingZoo ParallelEnv adapter the four MPE environments share, over mpe2's scenarios.
+
+Each adapter drives one mpe2 ``raw_env`` (the AEC env without mpe2's order-enforcing and
+bounds wrappers: actions are validated here, with errors that name the agent and the range).
+One ``step`` feeds every mpe2 agent its action in mpe2's own order, which makes mpe2 run
+exactly one world step; physics, rewards, seeding and the ``max_cycles`` time limit stay mpe2's.
+On top of that the adapter adds what A3C2 needs:
+
+- **Built-in communication silenced** (``builtin_comm=False``, the default). In every scenario
+  that has one, mpe2's communication entries are the last ones of an observation; they are cut
+  off. mpe2's discrete action is ``move + 5 * say`` for an agent that moves and speaks and
+  ``say`` for one that only speaks, so the first ``n`` actions are the ones that say word 0:
+  an agent's silenced action space is the first 5 (movement only) or 1 (a speaker's single
+  no-op) of mpe2's actions, and an action a of the adapter is mpe2's action a in both modes.
+  The word 0 that is still "said" reaches no observation and no state. ``builtin_comm=True``
+  keeps mpe2's original action and observation spaces (for MADDPG-style comparisons).
+- **Hidden agents** driven by a fixed policy ``policy(mpe2_observation) -> action`` (the prey of
+  mpe-tag); they are not in ``possible_agents`` and their rewards are not reported.
+- ``state()``: mpe2's definition (every mpe2 agent's observation, concatenated, hidden agents
+  included) applied to the adapter's observations, so comm entries are absent when silenced.
+  It works before the first ``reset`` (mpe2 builds a world in its constructor).
+- ``episode_metrics()``: per-environment metrics of the current episode (the one just finished
+  when called after the last step and before ``reset``), also put in every agent's final info.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+HiddenPolicy = Callable[[np.ndarray], int]
+
+
+class MPEAdapter(ParallelEnv):
+    """One mpe2 scenario as a ParallelEnv with silenced comm, hidden agents and metrics.
+
+    Subclasses build the raw env and say, per agent, how many trailing observation entries are
+    built-in communication and how many actions remain when it is silenced; they override
+    ``_start_episode``, ``_after_step`` and ``episode_metrics`` for their metrics.
+    """
+
+    metadata = {"render_modes": [], "name": "mpe"}
+
+    def __init__(self, raw, *, name: str, roles: tuple[str, ...], shared_reward: bool,
+                 builtin_comm: bool = False, comm_entries: dict[str, int] | None = None,
+                 silent_actions: dict[str, int] | None = None,
+                 hidden: dict[str, HiddenPolicy] | None = None):
+        self.raw = raw
+        # mpe2 allocates a 700x700 render surface per env (~2 MB, ~0.5 GB at B=256); these
+        # adapters never render, and a None screen is the state mpe2's own close() leaves,
+        # which also keeps close() from calling pygame.quit() under the other copies.
+        raw.screen = None
+        self.name = name
+        self.metadata = {"render_modes": [], "name": name}
+        self.builtin_comm = bool(builtin_comm)
+        self.shared_reward = bool(shared_reward)
+        self._hidden = dict(hidden or {})
+        self.possible_agents = [a for a in raw.possible_agents if a not in self._hidden]
+        if len(roles) != len(self.possible_agents):
+            raise ValueError(f"{name}: {len(roles)} roles for agents {self.possible_agents}")
+        self.roles = tuple(roles)
+        self.agents: list[str] = []
+        comm_entries = {} if self.builtin_comm else dict(comm_entries or {})
+        silent_actions = {} if self.builtin_comm else dict(silent_actions or {})
+        self._obs_len = {}
+        for a in raw.possible_agents:
+            full = int(raw.observation_space(a).shape[0])
+            self._obs_len[a] = full - comm_entries.get(a, 0)
+        self.observation_spaces = {
+            a: spaces.Box(-np.inf, np.inf, (self._obs_len[a],), np.float32) for a in self.possible_agents
+        }
+        self.action_spaces = {
+            a: spaces.Discrete(silent_actions.get(a, int(raw.action_space(a).n))) for a in self.possible_agents
+        }
+        self._hidden_actions = {a: int(raw.action_space(a).n) for a in self._hidden}
+        self._start_episode()  # episode_metrics() is defined before the first reset too
+
+    @property
+    def world(self):
+        """mpe2's world (agents, landmarks and their state), read by metrics and tests."""
+        return self.raw.world
+
+    # --- PettingZoo API ----------------------------------------------------------------
+    def observation_space(self, agent):
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent):
+        return self.action_spaces[agent]
+
+    @property
+    def max_cycles(self) -> int:
+        return self.raw.max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value: int) -> None:
+        # parallel_api_test sets it; the limit must reach mpe2, which enforces it.
+        self.raw.max_cycles = int(value)
+
+    def reset(self, seed=None, options=None):
+        self.raw.reset(seed=seed)
+        self.agents = self.possible_agents[:]
+        self._start_episode()
+        return {a: self._observe(a) for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict):
+        if not self.agents:
+            raise RuntimeError(f"{self.name}: step() called with no live agents; call reset()")
+        chosen = self._checked_actions(actions)
+        for a, policy in self._hidden.items():
+            chosen[a] = self._hidden_action(a, policy)
+        raw = self.raw
+        for _ in range(len(raw.agents)):
+            raw.step(chosen[raw.agent_selection])
+        self._after_step()
+        acted = self.agents
+        observations = {a: self._observe(a) for a in acted}
+        rewards = {a: float(raw.rewards[a]) for a in acted}
+        terminations = {a: bool(raw.terminations[a]) for a in acted}
+        truncations = {a: bool(raw.truncations[a]) for a in acted}
+        infos = {a: {} for a in acted}
+        if any(terminations.values()) or any(truncations.values()):
+            metrics = self.episode_metrics()
+            infos = {a: dict(metrics) for a in acted}
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        return np.concatenate([self._observe(a) for a in self.raw.possible_agents])
+
+    def close(self) -> None:
+        self.raw.close()
+
+    # --- metrics (overridden per environment) -----------------------------------------
+    def episode_metrics(self) -> dict:
+        return {}
+
+    def _start_episode(self) -> None:
+        pass
+
+    def _after_step(self) -> None:
+        pass
+
+    # --- internals ----------------------------------------------------------------------
+    def _observe(self, agent: str) -> np.ndarray:
+        obs = self.raw.observe(agent)
+        n = self._obs_len[agent]
+        return obs if n == obs.shape[0] else obs[:n].copy()
+
+    def _checked_actions(self, actions: dict) -> dict:
+        if not isinstance(actions, dict):
+            raise ValueError(f"{self.name}: actions must be a dict agent -> action, got {type(actions).__name__}")
+        unknown = [a for a in actions if a not in self.action_spaces]
+        if unknown:
+            raise ValueError(f"{self.name}: unknown agent(s) {unknown}; agents are {self.possible_agents}")
+        chosen = {}
+        for agent in self.agents:
+            n = self.action_spaces[agent].n
+            if agent not in actions:
+                raise ValueError(f"{self.name}: no action for live agent {agent}; valid actions are 0..{n - 1}")
+            chosen[agent] = _discrete_action(self.name, agent, actions[agent], n)
+        return chosen
+
+    def _hidden_action(self, agent: str, policy: HiddenPolicy) -> int:
+        return _discrete_action(self.name, f"{agent} (hidden, its fixed policy)",
+                                policy(self.raw.observe(agent)), self._hidden_actions[agent])
+
+
+def _discrete_action(env_name: str, agent: str, action, n: int) -> int:
+    arr = np.asarray(action)
+    if arr.shape != () or not np.issubdtype(arr.dtype, np.integer):
+        raise ValueError(f"{env_name}: action for {agent} must be one integer in 0..{n - 1}, got {action!r}")
+    value = int(arr)
+    if not 0 <= value < n:
+        raise ValueError(f"{env_name}: action {value} for agent {agent} is out of range; valid actions are 0..{n - 1}")
+    return value
+
+
+def distance(a, b) -> float:
+    """Euclidean distance between two mpe2 entities' positions."""
+    return float(np.sqrt(np.sum(np.square(a.state.p_pos - b.state.p_pos))))

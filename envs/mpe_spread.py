@@ -1,0 +1,72 @@
+"""MPE Cooperative Navigation (mpe2 ``simple_spread_v3``): N agents cover N landmarks.
+
+| agents | ``agent_0`` .. ``agent_{N-1}`` (default N=3), role ``agent`` |
+| actions | Discrete(5), mpe2's: 0 no-op, 1 -x, 2 +x, 3 -y, 4 +y (the same in both comm modes) |
+| observation | own velocity (2), own position (2), every landmark relative to self (2N), every other
+  agent relative to self (2(N-1)): 14 at N=3. Dropped by default: mpe2's trailing comm entries
+  of the other agents (2 each), always zero because spread's agents are silent;
+  ``builtin_comm=True`` keeps them (18 at N=3) |
+| reward | mpe2's: (1 - local_ratio) * global + local_ratio * local, global = -sum over landmarks of
+  the closest agent's distance, local = -(number of other agents colliding with this one);
+  different per agent unless local_ratio == 0 (then ``shared_reward``) |
+| end | truncated after ``max_cycles`` steps (25); mpe2's ``terminate_on_success`` ends it early |
+| metrics | ``min_dist_sum``: mean over the episode's steps (the state after each step, not the
+  initial one) of sum over landmarks of min over agents of the distance; ``collisions``:
+  number of (unordered agent pair, step) with distance < sum of sizes (0.3), after each step |
+
+Scenario arguments (``curriculum``, ``num_agent_neighbors``, ...) pass through to mpe2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from mpe2 import simple_spread_v3
+
+from envs.mpe_adapter import MPEAdapter
+
+
+class SpreadEnv(MPEAdapter):
+    def __init__(self, N: int = 3, local_ratio: float = 0.5, max_cycles: int = 25,
+                 continuous_actions: bool = False, builtin_comm: bool = False, **scenario_kwargs):
+        if continuous_actions:
+            raise ValueError("mpe-spread: only discrete actions are supported (continuous_actions=False)")
+        raw = simple_spread_v3.raw_env(N=N, local_ratio=local_ratio, max_cycles=max_cycles,
+                                       continuous_actions=False, **scenario_kwargs)
+        # Under partial observability mpe2 keeps one comm slot per observed neighbour.
+        neighbours = scenario_kwargs.get("num_agent_neighbors") or N - 1
+        comm = raw.world.dim_c * neighbours
+        super().__init__(raw, name="mpe-spread", roles=("agent",) * N, shared_reward=local_ratio == 0,
+                         builtin_comm=builtin_comm, comm_entries={a: comm for a in raw.possible_agents})
+        sizes = np.array([a.size for a in raw.world.agents])
+        self._contact = sizes[:, None] + sizes[None, :]
+
+    def _start_episode(self) -> None:
+        self._steps = 0
+        self._min_dist_total = 0.0
+        self._collisions = 0
+
+    def _after_step(self) -> None:
+        min_dist_sum, collisions = self._now()
+        self._steps += 1
+        self._min_dist_total += min_dist_sum
+        self._collisions += collisions
+
+    def _now(self) -> tuple[float, int]:
+        """(sum over landmarks of the closest agent's distance, colliding agent pairs), now.
+
+        One array computation: mpe2's per-pair calls cost about 15% of a step. The formulas are
+        those of mpe2's reward and ``is_collision``.
+        """
+        w = self.world
+        pos = np.array([a.state.p_pos for a in w.agents])
+        landmarks = np.array([lm.state.p_pos for lm in w.landmarks])
+        to_landmarks = np.sqrt(np.sum(np.square(pos[:, None, :] - landmarks[None, :, :]), axis=-1))
+        apart = np.sqrt(np.sum(np.square(pos[:, None, :] - pos[None, :, :]), axis=-1))
+        touching = np.triu(apart < self._contact, k=1)
+        return float(to_landmarks.min(axis=0).sum()), int(touching.sum())
+
+    def episode_metrics(self) -> dict:
+        # Before any step there is no step to average over: report the initial state instead.
+        mean = self._min_dist_total / self._steps if self._steps else self._now()[0]
+        return {"min_dist_sum": float(mean), "collisions": int(self._collisions)}
+

@@ -1,0 +1,104 @@
+"""MPE Predator-Prey (mpe2 ``simple_tag_v3``): 3 trained predators against one fixed-policy prey.
+
+The prey (mpe2's ``agent_0``, faster than the predators) is hidden inside the adapter: it is
+not in ``possible_agents`` and is driven by ``prey_policy(prey_observation) -> action``, by
+default the scripted ``EvadeNearestPredator``. A checkpoint policy can be plugged in the same way.
+
+| agents | ``adversary_0`` .. ``adversary_{K-1}`` (default K=3), role ``adversary`` |
+| actions | Discrete(5), mpe2's: 0 no-op, 1 -x, 2 +x, 3 -y, 4 +y (no built-in comm in tag) |
+| observation | mpe2's, unchanged: own velocity (2), own position (2), each obstacle relative to
+  self (2 x 2), each other agent relative to self (2 x 3, the prey last), the prey's velocity
+  (2) = 16 |
+| reward | mpe2's: +10 to every predator for each (predator, prey) pair in contact after the step,
+  the same for all predators (``shared_reward``); the prey's reward is not reported |
+| end | truncated after ``max_cycles`` steps (25); mpe2's ``terminate_on_success`` ends it when
+  the prey is touched |
+| metrics | ``touches``: number of (predator, step) pairs in which that predator is in contact
+  with the prey (distance < 0.075 + 0.05) after the step, summed over the episode; it equals a
+  predator's episode return / 10 |
+Prey observation (input of ``prey_policy``): own velocity (2), own position (2), each obstacle
+relative to self (2 x 2), each predator relative to self (2 x 3) = 14, float32.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from mpe2 import simple_tag_v3
+
+from envs.mpe_adapter import MPEAdapter
+
+PREY = "agent_0"
+# mpe2's discrete moves: action k pushes along MOVE_DIRECTIONS[k - 1].
+MOVE_DIRECTIONS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+
+
+class EvadeNearestPredator:
+    """Scripted prey: move straight away from the nearest predator, turned back near the edge.
+
+    The wish is the unit vector away from the nearest predator plus, in each coordinate where
+    the point the prey would coast to (position + velocity * dt / damping = + 0.4 * velocity in
+    mpe2) lies beyond ``edge``, a push towards the centre growing linearly to 2 at |x| = 1. The
+    prey is fast and keeps its momentum, so looking at the coasting point rather than the
+    position keeps it inside the area (mpe2 penalizes it beyond 0.9) in most episodes. The move
+    is the one of the four directions with the largest dot product with the wish.
+    Deterministic and RNG-free, so seeding the env alone fixes the episode.
+    """
+
+    def __init__(self, num_obstacle_slots: int = 2, num_predator_slots: int = 3, edge: float = 0.5,
+                 coast: float = 0.4):
+        self.first = 4 + 2 * num_obstacle_slots
+        self.slots = num_predator_slots
+        self.edge = edge
+        self.coast = coast
+
+    def __call__(self, obs: np.ndarray) -> int:
+        obs = np.asarray(obs, np.float64)
+        vel, pos = obs[0:2], obs[2:4]
+        rel = obs[self.first: self.first + 2 * self.slots].reshape(self.slots, 2)
+        dist = np.linalg.norm(rel, axis=1)
+        present = dist > 0  # partial observability pads absent predators with exact zeros
+        wish = np.zeros(2)
+        if present.any():
+            k = np.flatnonzero(present)[np.argmin(dist[present])]
+            wish -= rel[k] / dist[k]
+        ahead = pos + self.coast * vel
+        over = np.clip((np.abs(ahead) - self.edge) / (1.0 - self.edge), 0.0, None)
+        wish -= np.sign(ahead) * over * 2.0
+        if not wish.any():
+            return 0
+        return int(np.argmax(MOVE_DIRECTIONS @ wish)) + 1
+
+
+class TagEnv(MPEAdapter):
+    def __init__(self, num_adversaries: int = 3, num_obstacles: int = 2, max_cycles: int = 25,
+                 continuous_actions: bool = False, prey_policy: Callable[[np.ndarray], int] | None = None,
+                 **scenario_kwargs):
+        if continuous_actions:
+            raise ValueError("mpe-tag: only discrete actions are supported (continuous_actions=False)")
+        if scenario_kwargs.get("num_good", 1) != 1:
+            raise ValueError("mpe-tag: the predators hunt exactly one prey (num_good=1)")
+        scenario_kwargs.pop("num_good", None)
+        raw = simple_tag_v3.raw_env(num_good=1, num_adversaries=num_adversaries, num_obstacles=num_obstacles,
+                                    max_cycles=max_cycles, continuous_actions=False, **scenario_kwargs)
+        if prey_policy is None:
+            prey_policy = EvadeNearestPredator(
+                scenario_kwargs.get("num_landmark_neighbors") or num_obstacles,
+                scenario_kwargs.get("num_agent_neighbors") or num_adversaries)
+        self.prey_policy = prey_policy
+        super().__init__(raw, name="mpe-tag", roles=("adversary",) * num_adversaries, shared_reward=True,
+                         hidden={PREY: prey_policy})
+
+    def prey(self):
+        return next(a for a in self.world.agents if a.name == PREY)
+
+    def _start_episode(self) -> None:
+        self._touches = 0
+
+    def _after_step(self) -> None:
+        prey, scenario = self.prey(), self.raw.scenario
+        self._touches += sum(scenario.is_collision(adv, prey) for adv in self.world.agents if adv.adversary)
+
+    def episode_metrics(self) -> dict:
+        return {"touches": int(self._touches)}

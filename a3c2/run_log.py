@@ -22,8 +22,9 @@ _SKIP = {"env", "return", "length"}
 
 class RunLog:
     def __init__(self, out_dir: Path | None, max_steps: int, hparams: dict | None = None, progress: bool = True,
-                 env_steps: int = 0, agent_steps: int = 0, episodes: int = 0):
+                 env_steps: int = 0, agent_steps: int = 0, episodes: int = 0, on_line=None):
         self.out_dir = out_dir
+        self.on_line = on_line
         self.env_steps, self.agent_steps, self.episodes = env_steps, agent_steps, episodes
         self.messages_attempted = 0
         self.messages_lost = 0
@@ -75,7 +76,7 @@ class RunLog:
             line["return_mean"] = float(returns.mean())
             line["return_std"] = float(returns.std())
             line["length_mean"] = float(np.mean([e["length"] for e in window]))
-            line.update(_mean_metrics(window))
+            line.update(mean_metrics(window))
         if losses:
             for key in losses[0]:
                 line[key] = float(np.mean([d[key] for d in losses if key in d]))
@@ -84,6 +85,8 @@ class RunLog:
         line.update(extra or {})
         self.last_line = line
         self._write(line)
+        if self.on_line is not None:
+            self.on_line(line)
         return line
 
     def _write(self, line: dict) -> None:
@@ -111,10 +114,11 @@ class RunLog:
             self._tb.close()
 
 
-def _mean_metrics(window: list[dict]) -> dict:
+def mean_metrics(window: list[dict]) -> dict:
     """Mean of every numeric environment metric over the interval's episodes, as env/<name>."""
     out = {}
-    for key in window[0]:
+    keys = dict.fromkeys(k for e in window for k in e)
+    for key in keys:
         if key in _SKIP:
             continue
         values = [float(e[key]) for e in window if isinstance(e.get(key), (int, float, bool))]

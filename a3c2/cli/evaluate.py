@@ -13,6 +13,7 @@ from a3c2.cli.errors import UserError
 from a3c2.cli.options import channel_overrides
 from a3c2.config import Config, ConfigError
 from a3c2.rollout import RolloutCollector
+from a3c2.run_log import mean_metrics
 from a3c2.team import Team
 from a3c2.trained_team import load_run, team_from_run
 import envs
@@ -47,9 +48,7 @@ def evaluate(cfg: Config, team: Team, episodes: int, seed: int, greedy: bool, nu
         "channel": {"p_loss": cfg.channel.p_loss, "noise": cfg.channel.noise, "p_jumble": cfg.channel.p_jumble,
                     "messages_attempted": attempted, "messages_lost": lost},
     }
-    for key in finished[0]:
-        if key not in ("env", "return", "length") and isinstance(finished[0][key], (int, float, bool)):
-            result[f"env/{key}"] = float(np.mean([float(ep[key]) for ep in finished]))
+    result.update(mean_metrics(finished))
     return result
 
 

@@ -32,11 +32,11 @@ def prepare_run_dir(out: Path, cfg: Config) -> None:
     (out / CONFIG_FILE).write_text(cfg.to_json())
 
 
-def run_in_process(cfg: Config, out: Path | None, progress: bool = True) -> dict:
-    """Train until the step or time limit; returns the last metrics line."""
+def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line=None) -> dict:
+    """Train until the step or time limit; returns the last metrics line (each goes to on_line)."""
     torch.set_num_threads(1)
     core = ParameterServerCore(cfg, EnvShape.probe(cfg))
-    log = RunLog(out, cfg.train.max_steps, cfg.to_dict(), progress)
+    log = RunLog(out, cfg.train.max_steps, cfg.to_dict(), progress, on_line=on_line)
     service = InProcessService(core, log.add)
     loops = [WorkerLoop(cfg, service, f"w{i}", worker_seed(cfg, i)) for i in range(cfg.train.workers)]
     errors: list[Exception] = []

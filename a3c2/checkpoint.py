@@ -1,0 +1,169 @@
+"""Checkpoints: a directory holding ``model.safetensors`` (every tensor: parameters and optimizer
+state under flat names such as ``params/<group>/<name>`` and ``adam/<group>/<name>/exp_avg``)
+and ``meta.json`` (config, version, counters, env name... whatever the caller passes, plus the
+tensor file's size, sha256 and the tensors' shapes).
+
+Saving is atomic per file (temp file in the same directory, fsync, ``os.replace``) and the
+JSON is replaced *last*. A crash can therefore leave:
+
+* a stray temp file: ignored by the loader, removed by the next save;
+* the new tensor file next to the old meta.json (crash between the two renames): the loader
+  finds the sha256 does not match and raises CheckpointError. It never returns the new
+  tensors with the old counters, or the reverse.
+
+Loading never runs code: safetensors parses a header and raw bytes, the rest is JSON. The
+tensor bytes are read once, hashed, and parsed from that same buffer, so what was verified is
+what is loaded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import safetensors.numpy
+
+TENSOR_FILE = "model.safetensors"
+META_FILE = "meta.json"
+FORMAT = "a3c2-checkpoint"
+FORMAT_VERSION = 1
+_TEMP_PREFIX = ".tmp-"
+
+
+class CheckpointError(Exception):
+    """A checkpoint that is missing, corrupt or inconsistent."""
+
+
+def save_checkpoint(directory: str | os.PathLike, tensors: Mapping[str, np.ndarray], meta: dict[str, Any]) -> None:
+    """Write ``tensors`` and ``meta`` (JSON-serializable) into ``directory``, creating it."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    # Not np.ascontiguousarray: it turns a 0-d array into shape (1,).
+    arrays = {name: np.require(a, requirements="C") for name, a in tensors.items()}
+    data = safetensors.numpy.save(arrays)
+    # Serialize the JSON before touching the disk, so bad meta cannot leave new tensors behind.
+    document = _meta_document(data, arrays, meta)
+    # allow_nan: a counter such as "mean return" is NaN before the first episode; Python's json
+    # writes and reads it back exactly, and a checkpoint must not fail over it.
+    meta_text = json.dumps(document, indent=2, sort_keys=True, allow_nan=True, default=_numpy_scalar)
+    _remove_stale_temp_files(directory)
+    _write_atomically(directory / TENSOR_FILE, data)
+    _write_atomically(directory / META_FILE, meta_text.encode())
+
+
+def load_checkpoint(directory: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The tensors and the caller's meta of the checkpoint in ``directory``, verified."""
+    directory = Path(directory)
+    document = _read_meta_document(directory / META_FILE)
+    record = document["tensors"]
+    data = _read_bytes(directory / record["file"])
+    if len(data) != record["bytes"] or hashlib.sha256(data).hexdigest() != record["sha256"]:
+        raise CheckpointError(
+            f"{directory / record['file']} does not match {META_FILE} (size or sha256): "
+            "a save was interrupted or a file was changed; use an earlier checkpoint"
+        )
+    try:
+        tensors = safetensors.numpy.load(data)
+    except Exception as error:  # the hash matched, so this is a file we wrote badly
+        raise CheckpointError(f"{directory / record['file']} is not valid safetensors: {error}") from None
+    _check_shapes(directory, tensors, record["shapes"])
+    return tensors, document["meta"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing
+
+
+def _meta_document(data: bytes, arrays: Mapping[str, np.ndarray], meta: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "tensors": {
+            "file": TENSOR_FILE,
+            "bytes": len(data),
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "shapes": {name: {"dtype": a.dtype.name, "shape": list(a.shape)} for name, a in arrays.items()},
+        },
+        "meta": meta,
+    }
+
+
+def _numpy_scalar(value: Any) -> Any:
+    # Counters often arrive as numpy scalars; anything else is the caller's bug (TypeError).
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"meta value of type {type(value).__name__} is not JSON-serializable")
+
+
+def _write_atomically(path: Path, data: bytes) -> None:
+    """Replace ``path`` with ``data`` so that a reader sees the old file or the new, whole."""
+    fd, temp = tempfile.mkstemp(dir=path.parent, prefix=f"{_TEMP_PREFIX}{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as file:
+            file.write(data)
+            file.flush()
+            os.fsync(file.fileno())
+        os.replace(temp, path)
+    except BaseException:
+        Path(temp).unlink(missing_ok=True)
+        raise
+    _fsync_directory(path.parent)  # make the rename itself durable
+
+
+def _fsync_directory(directory: Path) -> None:
+    fd = os.open(directory, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _remove_stale_temp_files(directory: Path) -> None:
+    # Left by a save that crashed; only files with our own prefix are touched.
+    for stale in directory.glob(f"{_TEMP_PREFIX}*"):
+        stale.unlink(missing_ok=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading
+
+
+def _read_bytes(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise CheckpointError(f"{path} is missing") from None
+    except OSError as error:
+        raise CheckpointError(f"cannot read {path}: {error.strerror}") from None
+
+
+def _read_meta_document(path: Path) -> dict[str, Any]:
+    if not path.parent.is_dir():
+        raise CheckpointError(f"checkpoint directory {path.parent} does not exist")
+    try:
+        document = json.loads(_read_bytes(path))
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise CheckpointError(f"{path} is not valid JSON: {error}") from None
+    if not isinstance(document, dict) or document.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not an a3c2 checkpoint")
+    if document.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{path} has format version {document.get('format_version')!r}, expected {FORMAT_VERSION}")
+    record = document.get("tensors")
+    fields = {"file": str, "bytes": int, "sha256": str, "shapes": dict}
+    if not isinstance(record, dict) or not all(isinstance(record.get(k), t) for k, t in fields.items()):
+        raise CheckpointError(f"{path} lacks the tensor file's name, size, sha256 or shapes")
+    if Path(record["file"]).name != record["file"] or "meta" not in document:
+        raise CheckpointError(f"{path} names a tensor file outside its directory, or lacks meta")
+    return document
+
+
+def _check_shapes(directory: Path, tensors: Mapping[str, np.ndarray], shapes: Mapping[str, Any]) -> None:
+    found = {name: {"dtype": a.dtype.name, "shape": list(a.shape)} for name, a in tensors.items()}
+    if found != dict(shapes):
+        differing = sorted(set(found) ^ set(shapes)) or sorted(n for n in found if found[n] != shapes[n])
+        raise CheckpointError(f"{directory}: tensors do not match the shapes in {META_FILE} (first: {differing[0]})")

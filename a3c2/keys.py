@@ -1,0 +1,124 @@
+"""Every Zenoh key expression of a run, built in one place (DESIGN.md, "Processes and the wire").
+
+All keys live under ``a3c2/<run>/``:
+
+| key                     | kind                 | who                                   |
+|-------------------------|----------------------|---------------------------------------|
+| ``ps/update``           | queryable            | server: gradients in, version out     |
+| ``ps/params``           | queryable            | server: latest parameters and version |
+| ``ps/status``           | queryable            | server: counters and rates            |
+| ``stats/<worker>``      | pub/sub              | workers -> server (``stats/**`` subscribes to all) |
+| ``alive/ps``            | liveliness token     | server                                |
+| ``alive/worker/<id>``   | liveliness token     | each worker (``alive/worker/*`` watches all) |
+| ``deploy/obs/<agent>``  | pub/sub              | world -> agent                        |
+| ``deploy/act/<agent>``  | pub/sub              | agent -> world                        |
+| ``deploy/msg/<agent>``  | pub/sub, best effort | agent -> agents (``deploy/msg/*`` hears all) |
+| ``ctl/stop``            | pub/sub              | whoever stops the run -> every process |
+
+``ctl/stop`` is not in DESIGN.md's table: STYLE.md asks that stop be a publication on a control
+key, so children shut down on a message rather than on a signal race. Anyone may publish it;
+every process of the run subscribes to it.
+
+Names (run, worker ids, agent names) are single key chunks: they may not be empty, contain a
+Zenoh separator or wildcard (``/ * $``), the reserved ``# ?``, whitespace or control characters,
+or begin with ``@`` (a verbatim chunk in Zenoh 1.x).
+"""
+
+from __future__ import annotations
+
+ROOT = "a3c2"
+_FORBIDDEN = set("/*$#?")
+
+
+def validate_name(value: str | int, what: str = "name") -> str:
+    """``value`` as a key chunk, or a ValueError saying which character is not allowed."""
+    if isinstance(value, bool) or not isinstance(value, (str, int)):
+        raise ValueError(f"{what} must be a string or an int, got {type(value).__name__}")
+    text = str(value)
+    if not text:
+        raise ValueError(f"{what} may not be empty")
+    bad = sorted({c for c in text if c in _FORBIDDEN or c.isspace() or not c.isprintable()})
+    if bad:
+        raise ValueError(f"{what} {text!r} may not contain {' '.join(repr(c) for c in bad)}")
+    if text.startswith("@"):
+        raise ValueError(f"{what} {text!r} may not begin with '@' (reserved by Zenoh)")
+    return text
+
+
+class RunKeys:
+    """The key expressions of one run: ``RunKeys("exp1").ps_update == "a3c2/exp1/ps/update"``."""
+
+    def __init__(self, run: str):
+        self.run = validate_name(run, "run name")
+        self.prefix = f"{ROOT}/{self.run}"
+
+    def _key(self, *chunks: str) -> str:
+        return "/".join((self.prefix, *chunks))
+
+    # Parameter server queryables
+    @property
+    def ps_update(self) -> str:
+        return self._key("ps", "update")
+
+    @property
+    def ps_params(self) -> str:
+        return self._key("ps", "params")
+
+    @property
+    def ps_status(self) -> str:
+        return self._key("ps", "status")
+
+    # Statistics
+    def stats(self, worker: str | int) -> str:
+        return self._key("stats", validate_name(worker, "worker id"))
+
+    @property
+    def stats_all(self) -> str:
+        return self._key("stats", "**")
+
+    # Membership (liveliness tokens)
+    @property
+    def alive_ps(self) -> str:
+        return self._key("alive", "ps")
+
+    def alive_worker(self, worker: str | int) -> str:
+        return self._key("alive", "worker", validate_name(worker, "worker id"))
+
+    @property
+    def alive_workers(self) -> str:
+        return self._key("alive", "worker", "*")
+
+    # Distributed execution
+    def deploy_obs(self, agent: str) -> str:
+        return self._key("deploy", "obs", validate_name(agent, "agent name"))
+
+    def deploy_act(self, agent: str) -> str:
+        return self._key("deploy", "act", validate_name(agent, "agent name"))
+
+    def deploy_msg(self, agent: str) -> str:
+        return self._key("deploy", "msg", validate_name(agent, "agent name"))
+
+    @property
+    def deploy_msg_all(self) -> str:
+        return self._key("deploy", "msg", "*")
+
+    # Control
+    @property
+    def ctl_stop(self) -> str:
+        return self._key("ctl", "stop")
+
+    # Reading names back out of keys seen in samples and liveliness events
+    def worker_of(self, key: str) -> str:
+        """The worker id in a ``stats/<worker>`` or ``alive/worker/<id>`` key."""
+        return self._last_chunk(str(key), ("stats",), ("alive", "worker"))
+
+    def agent_of(self, key: str) -> str:
+        """The agent name in a ``deploy/obs|act|msg/<agent>`` key."""
+        return self._last_chunk(str(key), ("deploy", "obs"), ("deploy", "act"), ("deploy", "msg"))
+
+    def _last_chunk(self, key: str, *parents: tuple[str, ...]) -> str:
+        for parent in parents:
+            head = self._key(*parent) + "/"
+            if key.startswith(head) and "/" not in key[len(head) :]:
+                return validate_name(key[len(head) :], "name in key")
+        raise ValueError(f"key {key!r} is not under {[self._key(*p) for p in parents]}")

@@ -1,0 +1,79 @@
+"""`a3c2 train` and `a3c2 eval` as a user runs them: real processes, files on disk, exit codes."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+A3C2 = [sys.executable, "-m", "a3c2"]
+
+
+def run(*args, timeout=120):
+    return subprocess.run([*A3C2, *args], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "hr"
+    res = run("train", "--preset", "hidden-reward", "--workers", "2", "--envs-per-worker", "8",
+              "--max-steps", "20000", "--comm-channels", "4", "--p-loss", "0.1", "--out", str(out),
+              "--log-interval", "0.5", "--no-progress")
+    assert res.returncode == 0, res.stderr
+    return out
+
+
+def test_train_writes_config_metrics_tensorboard_and_checkpoint(trained):
+    cfg = json.loads((trained / "config.json").read_text())
+    assert cfg["model"]["comm_channels"] == 4 and cfg["channel"]["p_loss"] == 0.1
+    assert cfg["train"]["workers"] == 2 and cfg["train"]["gamma"] == 0.95  # preset value kept
+    lines = [json.loads(x) for x in (trained / "metrics.jsonl").read_text().splitlines()]
+    assert lines[-1]["env_steps"] >= 20000
+    assert {"episodes", "return_mean", "loss/policy", "loss/value", "loss/entropy", "env_steps_per_s"} <= set(lines[-1])
+    assert any(p.name.startswith("events.out.tfevents") for p in (trained / "tensorboard").iterdir())
+    assert {p.name for p in (trained / "checkpoint").iterdir()} >= {"model.safetensors", "meta.json"}
+
+
+def test_eval_json_reports_return_and_channel(trained):
+    res = run("eval", str(trained), "--episodes", "20", "--json")
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert out["episodes"] == 20 and out["channel"]["p_loss"] == 0.1
+    assert 0.05 < out["channel"]["messages_lost"] / out["channel"]["messages_attempted"] < 0.15
+    res = run("eval", str(trained), "--episodes", "10", "--p-loss", "1.0", "--json")
+    assert json.loads(res.stdout)["channel"]["messages_lost"] == json.loads(res.stdout)["channel"]["messages_attempted"]
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--preset", "nope"], "unknown preset"),
+    (["--preset", "hidden-reward", "--p-loss", "-0.1"], "--p-loss"),
+    (["--preset", "hidden-reward", "--p-jumble", "1.5"], "--p-jumble"),
+    (["--preset", "hidden-reward", "--comm-channels", "-1"], "--comm-channels"),
+    (["--preset", "hidden-reward", "--env-arg", "size=0"], "hidden-reward"),
+])
+def test_bad_training_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, needle):
+    out = tmp_path / "never"
+    res = run("train", *args, "--out", str(out), "--max-steps", "10")
+    assert res.returncode == 2
+    assert len(res.stderr.strip().splitlines()) == 1 and needle in res.stderr
+    assert not out.exists()
+
+
+def test_eval_refuses_a_checkpoint_of_another_shape(trained, tmp_path):
+    other = tmp_path / "other"
+    other.mkdir()
+    cfg = json.loads((trained / "config.json").read_text())
+    cfg["model"]["comm_channels"] = 7  # a different message size than the checkpoint's networks
+    (other / "config.json").write_text(json.dumps(cfg))
+    (other / "checkpoint").symlink_to(trained / "checkpoint")
+    res = run("eval", str(other), "--episodes", "2")
+    assert res.returncode == 2 and "shape" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    cfg["env"]["name"] = "navigation"
+    (other / "config.json").write_text(json.dumps(cfg))
+    res = run("eval", str(other), "--episodes", "2")
+    assert res.returncode == 2 and "hidden-reward" in res.stderr
+
+
+def test_eval_of_a_missing_run_is_a_user_error(tmp_path):
+    res = run("eval", str(tmp_path / "nothing"))
+    assert res.returncode == 2 and "run directory" in res.stderr

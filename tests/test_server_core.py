@@ -1,0 +1,97 @@
+"""The parameter-server core: a push is applied once or refused whole, with a code."""
+
+import numpy as np
+import pytest
+
+from a3c2.config import config_from_preset
+from a3c2.service import GradientPush
+from a3c2.team_builder import EnvShape
+from parameter_server.core import ParameterServerCore
+
+
+@pytest.fixture
+def core():
+    cfg = config_from_preset("hidden-reward", {"model.size_x": 1, "model.comm_channels": 2,
+                                               "train.max_staleness": 3}).check()
+    return ParameterServerCore(cfg, EnvShape.probe(cfg))
+
+
+def zero_grads(core, value=0.01):
+    return {g: {n: np.full(shape, value, np.float32) for n, (shape, _) in t.items()} for g, t in core.expected.items()}
+
+
+def params_bytes(core):
+    snap = core.snapshot()
+    return {(g, n): a.tobytes() for g, t in snap.params.items() for n, a in t.items()}
+
+
+def test_push_applies_adam_and_bumps_version(core):
+    before = core.snapshot().params
+    reply = core.push(GradientPush("w", 1, 0, zero_grads(core)))
+    assert reply.accepted and reply.version == 1
+    after = reply.params
+    # Adam's first step moves every parameter by lr * sign(g) (bias-corrected m/sqrt(v) = 1).
+    for g, t in before.items():
+        for n, a in t.items():
+            np.testing.assert_allclose(after[g][n], a - core.cfg.train.lr, rtol=0, atol=1e-7)
+
+
+def bad_pushes(core):
+    good = zero_grads(core)
+    g, n = next((g, n) for g, t in good.items() for n in t)
+    def variant(fn):
+        grads = {gg: dict(t) for gg, t in zero_grads(core).items()}
+        fn(grads)
+        return grads
+    yield "unknown_group", variant(lambda d: d.update(intruder={}))
+    yield "unknown_tensor", variant(lambda d: d[g].update(extra=np.zeros(1, np.float32)))
+    yield "missing_tensor", variant(lambda d: d[g].pop(n))
+    yield "bad_shape", variant(lambda d: d[g].update({n: np.zeros((1, 1, 1), np.float32)}))
+    yield "bad_dtype", variant(lambda d: d[g].update({n: d[g][n].astype(np.float64)}))
+    yield "not_finite", variant(lambda d: d[g][n].__setitem__((0,) * d[g][n].ndim, np.nan))
+    yield "not_finite", variant(lambda d: d[g][n].__setitem__((0,) * d[g][n].ndim, np.inf))
+
+
+def test_bad_pushes_are_refused_and_change_nothing(core):
+    before = params_bytes(core)
+    seen = []
+    for i, (code, grads) in enumerate(bad_pushes(core)):
+        reply = core.push(GradientPush("w", i + 1, 0, grads))
+        assert not reply.accepted and reply.error == code, (code, reply.error, reply.detail)
+        seen.append(code)
+    assert params_bytes(core) == before
+    assert core.version == 0
+    assert core.counters()["updates_rejected"]["not_finite"] == 2
+    assert sum(core.counters()["updates_rejected"].values()) == len(seen)
+
+
+def test_retried_push_is_never_applied_twice(core):
+    assert core.push(GradientPush("w", 1, 0, zero_grads(core))).accepted
+    snapshot = params_bytes(core)
+    retry = core.push(GradientPush("w", 1, 0, zero_grads(core)))
+    assert not retry.accepted and retry.error == "duplicate"
+    assert params_bytes(core) == snapshot and core.version == 1
+    assert core.push(GradientPush("other", 1, 1, zero_grads(core))).accepted
+
+
+def test_stale_gradients_are_counted_and_dropped(core):
+    for i in range(5):
+        assert core.push(GradientPush("fast", i + 1, core.version, zero_grads(core))).accepted
+    stale = core.push(GradientPush("slow", 1, 1, zero_grads(core)))  # 4 behind, bound is 3
+    assert not stale.accepted and stale.error == "stale"
+    ok = core.push(GradientPush("slow", 2, 2, zero_grads(core)))  # 3 behind: allowed
+    assert ok.accepted
+    c = core.counters()
+    assert c["updates_rejected"] == {"stale": 1} and c["staleness_max"] == 3
+
+
+def test_state_round_trip_restores_adam(core):
+    core.push(GradientPush("w", 1, 0, zero_grads(core, 0.5)))
+    state = core.state_tensors()
+    fresh = ParameterServerCore(core.cfg, core.shape, seed=99)
+    fresh.load_state_tensors(state, core.version, core.updates_applied)
+    a = core.push(GradientPush("w", 2, 1, zero_grads(core, -0.2)))
+    b = fresh.push(GradientPush("w", 2, 1, zero_grads(core, -0.2)))
+    for g, t in a.params.items():
+        for n, arr in t.items():
+            np.testing.assert_array_equal(arr, b.params[g][n])

@@ -111,3 +111,31 @@ def test_per_receiver_slot_gradient_reaches_only_its_sender():
     mask = torch.ones_like(grad, dtype=torch.bool)
     mask[0, 1] = False
     assert grad[mask].abs().sum() == 0
+
+
+def test_gradient_through_the_actor_gru_matches_finite_differences():
+    cfg = tiny_config()
+    cfg.model.actor_gru = True
+    team, ch = tiny_team(cfg)
+    ro = tiny_rollout(cfg)
+    ro.hidden0 = torch.randn(2, 3, team.gru_size, dtype=torch.float64)
+    keep = torch.ones(4, 2, 3, dtype=torch.float64)
+    keep[2, 0] = 0.0  # copy 0 starts a new episode at step 2: its GRU state is reset
+    ro.keep_hidden = keep
+    assert finite_difference_check(team, ch, ro, cfg, "agent1") > 0
+
+
+def test_centralized_critic_reads_the_state():
+    from a3c2.team import Team, group_specs
+
+    cfg = tiny_config()
+    cfg.model.centralized_critic = True
+    specs = group_specs(cfg, 3, ("agent",) * 3, (2,) * 3, (3,) * 3, state_dim=7)
+    team = Team(cfg, specs, 3).double()
+    assert team.groups["agent0"].critic[0].in_features == 7
+    ro = tiny_rollout(cfg)
+    ro.critic_in = torch.randn(5, 2, 3, 7, dtype=torch.float64)
+    from a3c2.channel import Channel
+
+    a3c2_loss(team, Channel(cfg.channel, 3, 2), ro, cfg.train).total.backward()
+    assert team.groups["agent0"].critic[0].weight.grad.abs().sum() > 0

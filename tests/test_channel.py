@@ -1,0 +1,85 @@
+"""The channel on tensors: topology, loss, noise, jumble, slots vs aggregates, absent senders."""
+
+import numpy as np
+import pytest
+import torch
+
+from a3c2.channel import Channel, draw, topology_mask
+from a3c2.config import ChannelConfig
+from a3c2.networks import binary_straight_through
+
+
+def cfg(**kw):
+    return ChannelConfig(**kw)
+
+
+def all_alive(b, j):
+    return np.ones((b, j), bool)
+
+
+def test_topologies():
+    assert topology_mask(cfg(), 3, None, 1)[0].tolist() == [[False, True, True], [True, False, True], [True, True, False]]
+    uni = topology_mask(cfg(topology="unicast"), 3, None, 1)[0]
+    # receiver r hears only sender r - 1 (sender s -> s + 1)
+    assert uni.tolist() == [[False, False, True], [True, False, False], [False, True, False]]
+    graph = np.zeros((1, 3, 3), bool)
+    graph[0, 0, 1] = graph[0, 0, 0] = True
+    local = topology_mask(cfg(topology="local"), 3, graph, 1)[0]
+    assert local.tolist() == [[False, True, False], [False, False, False], [False, False, False]]
+
+
+def test_absent_senders_and_receivers_and_episode_ends_deliver_nothing():
+    senders = np.array([[True, False, True]])
+    receivers = np.array([[True, True, False]])
+    d = draw(cfg(), np.random.default_rng(0), 2, None, senders, receivers, np.array([True]))
+    assert d.delivered[0].tolist() == [[0, 0, 1], [1, 0, 1], [0, 0, 0]]
+    d = draw(cfg(), np.random.default_rng(0), 2, None, all_alive(1, 3), all_alive(1, 3), np.array([False]))
+    assert d.delivered.sum() == 0
+
+
+def test_loss_probability_and_counts():
+    d = draw(cfg(p_loss=0.3), np.random.default_rng(0), 2, None, all_alive(2000, 4), all_alive(2000, 4),
+             np.ones(2000, bool))
+    assert d.attempted == 2000 * 12
+    assert d.lost / d.attempted == pytest.approx(0.3, abs=0.01)
+    assert d.delivered.sum() == d.attempted - d.lost
+
+
+def test_slots_in_agent_order_with_rc_initial_for_missing():
+    ch = Channel(cfg(rc_initial=-1.0), 3, 2)
+    sent = torch.tensor([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]])
+    delivered = torch.tensor([[0, 1, 0], [1, 0, 1], [1, 1, 0]], dtype=torch.float32)
+    rc = ch.receive(sent, delivered)
+    assert rc.tolist() == [[3, 4, -1, -1], [1, 2, 5, 6], [1, 2, 3, 4]]
+
+
+def test_noise_is_added_to_delivered_content_only():
+    ch = Channel(cfg(noise=1.0), 3, 1)
+    sent = torch.zeros(3, 1)
+    delivered = torch.tensor([[0, 1, 0], [0, 0, 0], [0, 0, 0]], dtype=torch.float32)
+    noise = torch.full((3, 3, 1), 0.5)
+    rc = ch.receive(sent, delivered, noise)
+    assert rc.tolist() == [[0.5, 0.0], [0.0, 0.0], [0.0, 0.0]]
+
+
+def test_sum_and_mean_aggregates_count_only_what_arrived():
+    sent = torch.tensor([[1.0], [3.0], [8.0]])
+    delivered = torch.tensor([[0, 1, 1], [0, 0, 0], [1, 0, 0]], dtype=torch.float32)
+    assert Channel(cfg(receive="sum"), 3, 1).receive(sent, delivered).tolist() == [[11.0], [0.0], [1.0]]
+    assert Channel(cfg(receive="mean"), 3, 1).receive(sent, delivered).tolist() == [[5.5], [0.0], [1.0]]
+
+
+def test_jumble_mean_and_only_delivered_slots():
+    ch = Channel(cfg(p_jumble=1.0, jumble="mean"), 4, 1)
+    sent = torch.tensor([[0.0], [2.0], [4.0], [9.0]])
+    delivered = torch.tensor([[0, 1, 1, 0]] + [[0] * 4] * 3, dtype=torch.float32)
+    rc = ch.receive(sent, delivered, None, torch.tensor([True, False, False, False]))
+    assert rc[0].tolist() == [3.0, 3.0, 0.0]  # sender 3 was not delivered: its slot stays rc_initial
+
+
+def test_binary_messages_are_bits_with_tanh_gradient():
+    x = torch.tensor([-2.0, -0.1, 0.3, 5.0], requires_grad=True)
+    y = binary_straight_through(x)
+    assert y.tolist() == [-1.0, -1.0, 1.0, 1.0]
+    y.sum().backward()
+    torch.testing.assert_close(x.grad, 1 - torch.tanh(x.detach()) ** 2)

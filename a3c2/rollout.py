@@ -71,7 +71,6 @@ class RolloutCollector:
         self.prev_draws = silent_draws(b, j)
         self.hidden = torch.zeros(b, j, team.gru_size) if team.gru_size else None
         self.keep = np.zeros((b, j), np.float32)
-        self.messages_delivered = 0
 
     def _critic_input(self, obs: np.ndarray) -> np.ndarray:
         if not self.centralized:

@@ -121,7 +121,9 @@ def mean_metrics(window: list[dict]) -> dict:
     for key in keys:
         if key in _SKIP:
             continue
-        values = [float(e[key]) for e in window if isinstance(e.get(key), (int, float, bool))]
+        # NaN marks "not defined for this episode" (e.g. no car exited): left out of the mean.
+        values = [float(e[key]) for e in window
+                  if isinstance(e.get(key), (int, float, bool)) and math.isfinite(float(e[key]))]
         if values:
             out[f"env/{key}"] = float(np.mean(values))
     return out

@@ -132,7 +132,8 @@ class CoreParallelEnv(ParallelEnv):
         for agent in before:
             if agent not in actions:
                 raise ValueError(f"{self.core.name}: no action for live agent {agent}")
-            batch[0, self._index[agent]] = _as_action(self.core.name, agent, actions[agent])
+            j = self._index[agent]
+            batch[0, j] = _as_action(self.core.name, agent, actions[agent], self.core.num_actions[j])
         check_actions(self.core.name, batch, self.core.num_actions, self.core.alive(), self.possible_agents)
         result = self.core.step(batch)
         obs = self.core.observe()[0]
@@ -177,8 +178,9 @@ class CoreParallelEnv(ParallelEnv):
         return {a: obs[self._index[a], : self.core.obs_dims[self._index[a]]].copy() for a in self.agents}
 
 
-def _as_action(env_name: str, agent: str, action) -> int:
+def _as_action(env_name: str, agent: str, action, num_actions: int) -> int:
     arr = np.asarray(action)
     if arr.shape != () or not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(f"{env_name}: action for {agent} must be one integer, got {action!r}")
+        raise ValueError(f"{env_name}: action for {agent} must be one integer in 0..{num_actions - 1}, "
+                         f"got {action!r}")
     return int(arr)

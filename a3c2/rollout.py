@@ -47,7 +47,7 @@ class Rollout:
 
 
 def sample_actions(logits: torch.Tensor, generator: torch.Generator, greedy: bool = False) -> torch.Tensor:
-    """One action per row of logits [..., A] (padding at -inf is never picked), Gumbel-max."""
+    """One action per row of logits [..., A] (padded actions are never picked), Gumbel-max."""
     if greedy:
         return logits.argmax(-1)
     u = torch.rand(logits.shape, generator=generator).clamp_(min=1e-20)

@@ -38,6 +38,12 @@ def group_specs(cfg: Config, num_agents: int, roles, obs_dims, num_actions, stat
     return specs
 
 
+# Logit of the actions a group does not have (a speaker with one action beside a listener with
+# five). Finite on purpose: its probability is exactly 0 in float32, and unlike -inf it keeps
+# 0 * log(0) terms of the entropy's gradient finite.
+PAD_LOGIT = -1e9
+
+
 class Team(torch.nn.Module):
     def __init__(self, cfg: Config, specs: list[GroupSpec], num_agents: int):
         super().__init__()
@@ -65,7 +71,7 @@ class Team(torch.nn.Module):
         return torch.cat(outs, dim=-2).index_select(-2, self._inverse)
 
     def logits(self, obs: torch.Tensor, rc: torch.Tensor, hidden: torch.Tensor | None = None):
-        """[..., J, D], [..., J, rc] -> logits [..., J, max_actions] (padding at -inf), next hidden."""
+        """[..., J, D], [..., J, rc] -> logits [..., J, max_actions] (padded with PAD_LOGIT), next hidden."""
         if self.single:
             s = self.specs[0]
             return self.groups[s.name].logits(obs[..., : s.obs_dim], rc, hidden)
@@ -74,7 +80,7 @@ class Team(torch.nn.Module):
             h = hidden.index_select(-2, idx) if hidden is not None else None
             lg, h2 = self.groups[s.name].logits(obs.index_select(-2, idx)[..., : s.obs_dim], rc.index_select(-2, idx), h)
             if lg.shape[-1] < self.max_actions:
-                lg = torch.nn.functional.pad(lg, (0, self.max_actions - lg.shape[-1]), value=float("-inf"))
+                lg = torch.nn.functional.pad(lg, (0, self.max_actions - lg.shape[-1]), value=PAD_LOGIT)
             outs.append(lg)
             hiddens.append(h2)
         logits = torch.cat(outs, dim=-2).index_select(-2, self._inverse)

@@ -1,19 +1,28 @@
-"""Checkpoints: a directory holding ``model.safetensors`` (every tensor: parameters and optimizer
-state under flat names such as ``params/<group>/<name>`` and ``adam/<group>/<name>/exp_avg``)
-and ``meta.json`` (config, version, counters, env name... whatever the caller passes, plus the
-tensor file's size, sha256 and the tensors' shapes).
+"""Checkpoints: a directory holding a tensor file (every tensor: parameters and optimizer state
+under flat names such as ``params/<group>/<name>`` and ``adam/<group>/<name>/exp_avg``) and
+``meta.json`` (config, version, counters, env name... whatever the caller passes, plus the name,
+size and sha256 of the tensor file and the tensors' shapes). ``meta.json`` is the checkpoint:
+the loader reads the tensor file it names, and nothing else.
 
-Saving is atomic per file (temp file in the same directory, fsync, ``os.replace``) and the
-JSON is replaced *last*. A crash can therefore leave:
+There are two tensor files, ``model.safetensors`` and ``model.alt.safetensors``, used in turn
+(double buffering): a save writes the one the current ``meta.json`` does *not* name, then
+replaces ``meta.json`` to name it. Each file is written atomically (temp file in the same
+directory, fsync, ``os.replace``, fsync of the directory), so a crash (SIGKILL, power loss) at
+any instant leaves one of:
 
 * a stray temp file: ignored by the loader, removed by the next save;
-* the new tensor file next to the old meta.json (crash between the two renames): the loader
-  finds the sha256 does not match and raises CheckpointError. It never returns the new
-  tensors with the old counters, or the reverse.
+* the other tensor file rewritten, ``meta.json`` not yet replaced: ``meta.json`` still names
+  the previous tensor file, which no save touched, so the previous checkpoint loads whole;
+* ``meta.json`` replaced: the new checkpoint loads whole.
+
+The loader therefore always finds the last complete checkpoint. The file the current
+``meta.json`` does not name is the checkpoint before it (the next save overwrites it). The first
+save writes ``model.safetensors``, which exists from then on.
 
 Loading never runs code: safetensors parses a header and raw bytes, the rest is JSON. The
 tensor bytes are read once, hashed, and parsed from that same buffer, so what was verified is
-what is loaded.
+what is loaded; a tensor file that does not match ``meta.json`` (edited, truncated, swapped) is
+a CheckpointError, never tensors mixed with another save's counters.
 """
 
 from __future__ import annotations
@@ -29,10 +38,13 @@ import numpy as np
 import safetensors.numpy
 
 TENSOR_FILE = "model.safetensors"
+ALT_TENSOR_FILE = "model.alt.safetensors"
+TENSOR_FILES = (TENSOR_FILE, ALT_TENSOR_FILE)
 META_FILE = "meta.json"
 FORMAT = "a3c2-checkpoint"
 FORMAT_VERSION = 1
 _TEMP_PREFIX = ".tmp-"
+_LOAD_ATTEMPTS = 3
 
 
 class CheckpointError(Exception):
@@ -46,13 +58,14 @@ def save_checkpoint(directory: str | os.PathLike, tensors: Mapping[str, np.ndarr
     # Not np.ascontiguousarray: it turns a 0-d array into shape (1,).
     arrays = {name: np.require(a, requirements="C") for name, a in tensors.items()}
     data = safetensors.numpy.save(arrays)
+    target = _free_tensor_file(directory)
     # Serialize the JSON before touching the disk, so bad meta cannot leave new tensors behind.
-    document = _meta_document(data, arrays, meta)
+    document = _meta_document(target, data, arrays, meta)
     # allow_nan: a counter such as "mean return" is NaN before the first episode; Python's json
     # writes and reads it back exactly, and a checkpoint must not fail over it.
     meta_text = json.dumps(document, indent=2, sort_keys=True, allow_nan=True, default=_numpy_scalar)
     _remove_stale_temp_files(directory)
-    _write_atomically(directory / TENSOR_FILE, data)
+    _write_atomically(directory / target, data)
     _write_atomically(directory / META_FILE, meta_text.encode())
 
 
@@ -60,31 +73,55 @@ def load_checkpoint(directory: str | os.PathLike) -> tuple[dict[str, np.ndarray]
     """The tensors and the caller's meta of the checkpoint in ``directory``, verified."""
     directory = Path(directory)
     document = _read_meta_document(directory / META_FILE)
-    record = document["tensors"]
-    data = _read_bytes(directory / record["file"])
-    if len(data) != record["bytes"] or hashlib.sha256(data).hexdigest() != record["sha256"]:
-        raise CheckpointError(
-            f"{directory / record['file']} does not match {META_FILE} (size or sha256): "
-            "a save was interrupted or a file was changed; use an earlier checkpoint"
-        )
+    for _ in range(_LOAD_ATTEMPTS):
+        record = document["tensors"]
+        data = _read_bytes(directory / record["file"])
+        if _matches(data, record):
+            return _parse_tensors(directory, data, record), document["meta"]
+        # Saves running beside us (two of them while we read) may have rewritten the file this
+        # meta.json named; the meta.json of now names a whole file again.
+        newer = _read_meta_document(directory / META_FILE)
+        if newer["tensors"] == record:  # not the whole document: NaN counters never compare equal
+            break
+        document = newer
+    raise CheckpointError(
+        f"{directory / record['file']} does not match {META_FILE} (size or sha256): "
+        "the file was changed or damaged; use an earlier checkpoint"
+    )
+
+
+def _parse_tensors(directory: Path, data: bytes, record: Mapping[str, Any]) -> dict[str, np.ndarray]:
     try:
         tensors = safetensors.numpy.load(data)
     except Exception as error:  # the hash matched, so this is a file we wrote badly
         raise CheckpointError(f"{directory / record['file']} is not valid safetensors: {error}") from None
     _check_shapes(directory, tensors, record["shapes"])
-    return tensors, document["meta"]
+    return tensors
+
+
+def _matches(data: bytes, record: Mapping[str, Any]) -> bool:
+    return len(data) == record["bytes"] and hashlib.sha256(data).hexdigest() == record["sha256"]
 
 
 # ---------------------------------------------------------------------------------------------
 # Writing
 
 
-def _meta_document(data: bytes, arrays: Mapping[str, np.ndarray], meta: dict[str, Any]) -> dict[str, Any]:
+def _free_tensor_file(directory: Path) -> str:
+    """The tensor file the current meta.json does not name: writing it cannot harm the checkpoint."""
+    try:
+        current = _read_meta_document(directory / META_FILE)["tensors"]["file"]
+    except CheckpointError:
+        return TENSOR_FILE  # no readable checkpoint to protect
+    return ALT_TENSOR_FILE if current == TENSOR_FILE else TENSOR_FILE
+
+
+def _meta_document(file: str, data: bytes, arrays: Mapping[str, np.ndarray], meta: dict[str, Any]) -> dict[str, Any]:
     return {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "tensors": {
-            "file": TENSOR_FILE,
+            "file": file,
             "bytes": len(data),
             "sha256": hashlib.sha256(data).hexdigest(),
             "shapes": {name: {"dtype": a.dtype.name, "shape": list(a.shape)} for name, a in arrays.items()},

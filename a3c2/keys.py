@@ -10,10 +10,15 @@ All keys live under ``a3c2/<run>/``:
 | ``stats/<worker>``      | pub/sub              | workers -> server (``stats/**`` subscribes to all) |
 | ``alive/ps``            | liveliness token     | server                                |
 | ``alive/worker/<id>``   | liveliness token     | each worker (``alive/worker/*`` watches all) |
+| ``alive/world``         | liveliness token     | the deployment's world node           |
+| ``alive/agent/<agent>`` | liveliness token     | each deployed agent node (``alive/agent/*`` watches all) |
 | ``deploy/obs/<agent>``  | pub/sub              | world -> agent                        |
-| ``deploy/act/<agent>``  | pub/sub              | agent -> world                        |
+| ``deploy/act/<agent>``  | pub/sub              | agent -> world (``deploy/act/*`` hears all) |
 | ``deploy/msg/<agent>``  | pub/sub, best effort | agent -> agents (``deploy/msg/*`` hears all) |
 | ``ctl/stop``            | pub/sub              | whoever stops the run -> every process |
+
+``alive/world`` and ``alive/agent/<agent>`` are not in DESIGN.md's table either: the deploy issue
+asks for liveliness tokens per agent node (dynamic teams), and agents must see the world go.
 
 ``ctl/stop`` is not in DESIGN.md's table: STYLE.md asks that stop be a publication on a control
 key, so children shut down on a message rather than on a signal race. Anyone may publish it;
@@ -88,12 +93,27 @@ class RunKeys:
     def alive_workers(self) -> str:
         return self._key("alive", "worker", "*")
 
+    @property
+    def alive_world(self) -> str:
+        return self._key("alive", "world")
+
+    def alive_agent(self, agent: str) -> str:
+        return self._key("alive", "agent", validate_name(agent, "agent name"))
+
+    @property
+    def alive_agents(self) -> str:
+        return self._key("alive", "agent", "*")
+
     # Distributed execution
     def deploy_obs(self, agent: str) -> str:
         return self._key("deploy", "obs", validate_name(agent, "agent name"))
 
     def deploy_act(self, agent: str) -> str:
         return self._key("deploy", "act", validate_name(agent, "agent name"))
+
+    @property
+    def deploy_act_all(self) -> str:
+        return self._key("deploy", "act", "*")
 
     def deploy_msg(self, agent: str) -> str:
         return self._key("deploy", "msg", validate_name(agent, "agent name"))
@@ -113,8 +133,8 @@ class RunKeys:
         return self._last_chunk(str(key), ("stats",), ("alive", "worker"))
 
     def agent_of(self, key: str) -> str:
-        """The agent name in a ``deploy/obs|act|msg/<agent>`` key."""
-        return self._last_chunk(str(key), ("deploy", "obs"), ("deploy", "act"), ("deploy", "msg"))
+        """The agent name in a ``deploy/obs|act|msg/<agent>`` or ``alive/agent/<agent>`` key."""
+        return self._last_chunk(str(key), ("deploy", "obs"), ("deploy", "act"), ("deploy", "msg"), ("alive", "agent"))
 
     def _last_chunk(self, key: str, *parents: tuple[str, ...]) -> str:
         for parent in parents:

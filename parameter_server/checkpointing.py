@@ -22,9 +22,11 @@ def write_checkpoint(run_dir: Path, core: ParameterServerCore, counters: dict) -
 
 
 def restore_checkpoint(run_dir: Path, core: ParameterServerCore) -> dict:
-    """Load parameters, Adam state, version and counters into ``core``; returns the meta."""
+    """Load parameters, Adam state, version, push numbering and refusal counts into ``core``;
+    returns the meta (its ``counters`` hold the run's env steps and episodes)."""
     tensors, meta = load_checkpoint(Path(run_dir) / CHECKPOINT_DIR)
     if meta.get("env") != core.cfg.env.name:
         raise ValueError(f"checkpoint was trained on {meta.get('env')!r}, not {core.cfg.env.name!r}")
     core.load_state_tensors(tensors, int(meta["version"]), int(meta["updates_applied"]))
+    core.restore_bookkeeping(meta.get("counters", {}))
     return meta

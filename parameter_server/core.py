@@ -2,6 +2,8 @@
 
 A push is applied once or refused with a code, never partly: it is validated in full (names,
 shapes, dtypes, finite values, staleness, numbering) before anything touches the parameters.
+The tensor checks are ``a3c2.wire.check_tensors``, the same ones every payload from the network
+goes through, so each refusal code means one thing wherever it is raised.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import torch
 from a3c2.config import Config
 from a3c2.service import Arrays, GradientPush, PushReply, Snapshot
 from a3c2.team_builder import EnvShape, build_team
+from a3c2.wire import WireError, check_tensors
 
 
 class PushRefused(Exception):
@@ -53,7 +56,8 @@ class ParameterServerCore:
         with self._lock:
             try:
                 staleness = self._validate(push)
-            except PushRefused as refused:
+            except (PushRefused, WireError) as error:
+                refused = error if isinstance(error, PushRefused) else PushRefused(error.code, error.message)
                 self.rejected[refused.code] += 1
                 params = self._snapshot_locked().params if push.want_params else None
                 return PushReply(False, self.version, params, refused.code, refused.detail)
@@ -72,7 +76,8 @@ class ParameterServerCore:
         staleness = self.version - push.base_version
         if staleness > self.cfg.train.max_staleness:
             raise PushRefused("stale", f"computed on version {push.base_version}, {staleness} behind")
-        check_arrays(push.grads, self.expected)
+        check_groups_of_arrays(push.grads)
+        check_tensors(push.grads, self.expected)
         return staleness
 
     def _apply(self, grads: Arrays) -> None:
@@ -83,6 +88,11 @@ class ParameterServerCore:
         self.version += 1
         self.updates_applied += 1
 
+    def count_rejected(self, code: str) -> None:
+        """Count a request refused before it became a push (a payload that did not decode)."""
+        with self._lock:
+            self.rejected[code] += 1
+
     def counters(self) -> dict:
         with self._lock:
             applied = max(self.updates_applied, 1)
@@ -90,9 +100,20 @@ class ParameterServerCore:
                 "version": self.version,
                 "updates_applied": self.updates_applied,
                 "updates_rejected": dict(self.rejected),
+                "staleness_sum": self.staleness_sum,
                 "staleness_mean": self.staleness_sum / applied,
                 "staleness_max": self.staleness_max,
             }
+
+    def bookkeeping(self) -> dict:
+        """What a checkpoint keeps besides tensors so a restart refuses what it refused before."""
+        with self._lock:
+            return {"last_push": dict(self.last_push), "updates_rejected": dict(self.rejected)}
+
+    def restore_bookkeeping(self, saved: dict) -> None:
+        with self._lock:
+            self.last_push = {str(k): int(v) for k, v in saved.get("last_push", {}).items()}
+            self.rejected = Counter({str(k): int(v) for k, v in saved.get("updates_rejected", {}).items()})
 
     # --- checkpoint state ---------------------------------------------------------------
     def state_tensors(self) -> dict[str, np.ndarray]:
@@ -128,27 +149,11 @@ class ParameterServerCore:
             self._snapshot = None
 
 
-def check_arrays(grads: Arrays, expected: dict) -> None:
-    """Refuse anything but exactly the expected groups and tensors, float32, finite."""
-    if not isinstance(grads, dict):
-        raise PushRefused("malformed", "gradients must be a map of groups")
-    for g in grads:
-        if g not in expected:
-            raise PushRefused("unknown_group", f"unknown group {g!r}")
-    for g, tensors in expected.items():
-        got = grads.get(g)
-        if not isinstance(got, dict):
-            raise PushRefused("missing_tensor", f"group {g!r} is missing")
-        for n in got:
-            if n not in tensors:
-                raise PushRefused("unknown_tensor", f"unknown tensor {g}/{n}")
-        for n, (shape, dtype) in tensors.items():
-            arr = got.get(n)
-            if arr is None:
-                raise PushRefused("missing_tensor", f"tensor {g}/{n} is missing")
-            if not isinstance(arr, np.ndarray) or arr.dtype != np.dtype(dtype):
-                raise PushRefused("bad_dtype", f"{g}/{n} must be {dtype}")
-            if tuple(arr.shape) != tuple(shape):
-                raise PushRefused("bad_shape", f"{g}/{n} has shape {tuple(arr.shape)}, expected {tuple(shape)}")
-            if not np.isfinite(arr).all():
-                raise PushRefused("not_finite", f"{g}/{n} holds NaN or Inf")
+def check_groups_of_arrays(grads) -> None:
+    """``check_tensors`` takes maps of arrays; anything else is malformed, not a crash."""
+    if not isinstance(grads, dict) or not all(isinstance(t, dict) for t in grads.values()):
+        raise PushRefused("malformed", "gradients must be a map of groups of named arrays")
+    for g, tensors in grads.items():
+        for n, arr in tensors.items():
+            if not isinstance(arr, np.ndarray):
+                raise PushRefused("malformed", f"{g}/{n} is a {type(arr).__name__}, not an array")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from a3c2 import checkpoint
-from a3c2.checkpoint import META_FILE, TENSOR_FILE, CheckpointError, load_checkpoint, save_checkpoint
+from a3c2.checkpoint import ALT_TENSOR_FILE, META_FILE, TENSOR_FILE, CheckpointError, load_checkpoint, save_checkpoint
 
 
 def tensors(seed=0):
@@ -93,11 +93,55 @@ def test_leftover_temp_files_are_ignored_and_cleaned_by_the_next_save(tmp_path):
     assert_same(loaded, tensors(0))
     assert loaded_meta == meta(1)
     save_checkpoint(tmp_path, tensors(1), meta(2))
-    assert sorted(p.name for p in tmp_path.iterdir()) == [META_FILE, TENSOR_FILE]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [META_FILE, ALT_TENSOR_FILE, TENSOR_FILE]
+
+
+def test_saves_alternate_between_two_tensor_files_and_meta_names_the_newest(tmp_path):
+    for version in range(1, 5):
+        save_checkpoint(tmp_path, tensors(version), meta(version))
+        named = json.loads((tmp_path / META_FILE).read_text())["tensors"]["file"]
+        assert named == (TENSOR_FILE if version % 2 else ALT_TENSOR_FILE)
+        assert load_checkpoint(tmp_path)[1]["version"] == version
+    assert sorted(p.name for p in tmp_path.iterdir()) == [META_FILE, ALT_TENSOR_FILE, TENSOR_FILE]
+
+
+class Crash(BaseException):
+    """Stands for SIGKILL: nothing after it runs, not even ``except Exception``."""
+
+
+@pytest.mark.parametrize("saves_before", [1, 2])
+@pytest.mark.parametrize("crash_at", range(7))  # a save has 6 fsync/replace steps
+def test_a_crash_at_any_step_of_a_save_leaves_a_whole_checkpoint(tmp_path, monkeypatch, saves_before, crash_at):
+    for version in range(1, saves_before + 1):
+        save_checkpoint(tmp_path, tensors(version), meta(version))
+    steps = []
+    real = {name: getattr(checkpoint.os, name) for name in ("replace", "fsync")}
+
+    def step(name):
+        def run(*args):
+            if len(steps) == crash_at:
+                raise Crash(name)
+            steps.append(name)
+            return real[name](*args)
+        return run
+
+    for name in real:
+        monkeypatch.setattr(checkpoint.os, name, step(name))
+    new = saves_before + 1
+    try:
+        save_checkpoint(tmp_path, tensors(new), meta(new))
+    except Crash:
+        pass
+    monkeypatch.undo()
+    loaded, loaded_meta = load_checkpoint(tmp_path)
+    assert loaded_meta["version"] in (saves_before, new)
+    assert_same(loaded, tensors(loaded_meta["version"]))
+    if crash_at >= 6:
+        assert loaded_meta["version"] == new
 
 
 def test_new_tensors_next_to_the_old_meta_are_refused_never_mixed(tmp_path):
-    # A crash between the two renames: model.safetensors is new, meta.json still the old one.
+    # A tensor file swapped in behind the checkpoint's back (saves never do this).
     save_checkpoint(tmp_path / "old", tensors(0), meta(1))
     save_checkpoint(tmp_path / "new", tensors(1), meta(2))
     os.replace(tmp_path / "new" / TENSOR_FILE, tmp_path / "old" / TENSOR_FILE)

@@ -64,11 +64,19 @@ def rollout(env_name, episodes, num_envs, seed):
 
 
 def _register() -> None:
+    from a3c2.cli.deploy import deploy
     from a3c2.cli.evaluate import evaluate_command
+    from a3c2.cli.server import server
+    from a3c2.cli.status import status
     from a3c2.cli.train import train
+    from a3c2.cli.worker import worker
 
     main.add_command(train)
     main.add_command(evaluate_command)
+    main.add_command(deploy)
+    main.add_command(server)
+    main.add_command(worker)
+    main.add_command(status)
 
 
 _register()

@@ -1,0 +1,158 @@
+"""``a3c2 server``: the parameter server of one run as a process on a Zenoh network.
+
+It owns the global networks and Adam (``ParameterServerCore``) and serves them on
+``a3c2/<run>/ps/*`` until the step or time limit, SIGINT or SIGTERM; then it tells the workers
+to stop (``ctl/stop``), writes the final checkpoint and exits 0. ``--resume`` continues the run
+in ``--out`` from its last checkpoint: parameters, Adam state, version, push numbering and the
+env-step and episode counters.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import tempfile
+from pathlib import Path
+
+import click
+import torch
+
+from a3c2.checkpoint import CheckpointError, load_checkpoint
+from a3c2.cli.errors import UserError
+from a3c2.cli.options import BOOLEAN_FLAGS, TRAINING_FLAGS, _param_name, config_from_options, training_options
+from a3c2.config import Config, ConfigError, set_field
+from a3c2.keys import validate_name
+from a3c2.team_builder import EnvShape
+from a3c2.trained_team import CHECKPOINT_DIR, CONFIG_FILE
+from a3c2.transport import TransportError, open_session
+from envs import UnknownEnvError
+from parameter_server.checkpointing import restore_checkpoint
+from parameter_server.core import ParameterServerCore
+from parameter_server.process import ParameterServerProcess
+
+DEFAULT_RUN = "default"
+# A server told to --connect (to a router, say) fails after this long instead of waiting silently.
+CONNECT_TIMEOUT_S = 10.0
+
+
+def zenoh_options(listen: bool):
+    """--run, --connect, --zenoh-config (and --listen for the server): the same on every command."""
+    def decorate(fn):
+        fn = click.option("--zenoh-config", type=click.Path(dir_okay=False), default=None,
+                          help="a Zenoh config file (mode, routers, TLS, user/password); flags apply on top")(fn)
+        fn = click.option("--connect", multiple=True, metavar="ENDPOINT",
+                          help="a Zenoh endpoint to connect to, e.g. tcp/10.0.0.5:7447 (repeatable)")(fn)
+        if listen:
+            fn = click.option("--listen", multiple=True, metavar="ENDPOINT",
+                              help="a Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")(fn)
+        return click.option("--run", default=DEFAULT_RUN, show_default=True,
+                            help="run name: every key lives under a3c2/<run>/")(fn)
+    return decorate
+
+
+def checked_run_name(run: str) -> str:
+    try:
+        return validate_name(run, "run name")
+    except ValueError as e:
+        raise UserError(str(e)) from None
+
+
+def install_stop_signals(on_stop) -> None:
+    """SIGTERM and SIGINT call ``on_stop(reason)``. SIGINT stays ignored where the parent made it
+    so (``a3c2 train``'s children): there Ctrl-C reaches the parent, which stops us by message."""
+    signal.signal(signal.SIGTERM, lambda *_: on_stop("terminated"))
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, lambda *_: on_stop("interrupted"))
+
+
+@click.command("server")
+@training_options
+@zenoh_options(listen=True)
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="run directory: config, metrics, TensorBoard, checkpoints (none: keep nothing)")
+@click.option("--resume", is_flag=True, help="continue the run in --out from its last checkpoint")
+@click.option("--progress/--no-progress", default=True, help="show a progress bar")
+def server(preset, env_args, run, listen, connect, zenoh_config, out, resume, progress, **options):
+    """Serve a run's global networks over Zenoh: ps/update, ps/params, ps/status."""
+    run = checked_run_name(run)
+    # One thread: the updates are small, and a second torch thread spin-waits on the core the
+    # workers need (measured: 0.2 of a core at 15 updates/s, 0.04 with one thread).
+    torch.set_num_threads(1)
+    core, counters = build_core(preset, env_args, options, out, resume)
+    try:
+        session = open_session(connect, listen, zenoh_config,
+                               connect_timeout_s=CONNECT_TIMEOUT_S if connect else None)
+    except TransportError as e:
+        raise UserError(str(e)) from None
+    with session:
+        if out is not None:
+            write_run_config(out, core.cfg, fresh=not resume)
+        process = ParameterServerProcess(core, session, run, out, counters, progress)
+        install_stop_signals(process.request_stop)
+        where = ", ".join(listen) or "the Zenoh config's endpoints"
+        reason = process.serve(ready=lambda: click.echo(
+            f"serving run {run} (preset {core.cfg.preset}, version {core.version}) on {where}", nl=True))
+    click.echo(f"done: {reason}; version {core.version}, {process.log.env_steps} env steps"
+               + (f", checkpoint in {out}" if out is not None else ""))
+
+
+def build_core(preset, env_args, options, out: Path | None, resume: bool) -> tuple[ParameterServerCore, dict]:
+    """The core, fresh or restored from --out; every user error is one line, exit 2."""
+    try:
+        if resume:
+            return resumed_core(preset, env_args, options, out)
+        cfg = config_from_options(preset, env_args, options)
+        if out is not None and out.exists() and any(out.iterdir()):
+            raise ConfigError(f"{out} already holds files; choose a new --out directory, or --resume")
+        return ParameterServerCore(cfg, EnvShape.probe(cfg)), {}
+    except (ConfigError, UnknownEnvError, CheckpointError) as e:
+        raise UserError(str(e)) from None
+    except (TypeError, ValueError) as e:
+        raise UserError(f"environment {preset!r} rejected its arguments: {e}") from None
+
+
+def resumed_core(preset, env_args, options, out: Path | None) -> tuple[ParameterServerCore, dict]:
+    if out is None:
+        raise ConfigError("--resume needs the --out directory of the run to continue")
+    _, meta = load_checkpoint(out / CHECKPOINT_DIR)
+    cfg = resumed_config(meta["config"], preset, env_args, options)
+    core = ParameterServerCore(cfg, EnvShape.probe(cfg))
+    try:
+        meta = restore_checkpoint(out, core)
+    except ValueError as e:
+        raise ConfigError(f"cannot resume from {out}: {e}") from None
+    return core, meta.get("counters", {})
+
+
+def resumed_config(saved: dict, preset: str, env_args, options: dict) -> Config:
+    """The checkpoint's config, with the flags given now on top (e.g. a larger --max-steps)."""
+    cfg = Config.from_dict(saved)
+    if cfg.preset != preset:
+        raise ConfigError(f"--resume: the run was trained with preset {cfg.preset!r}, not {preset!r}")
+    for flag, field, *_ in TRAINING_FLAGS:
+        if options.get(_param_name(flag)) is not None:
+            set_field(cfg, field, options[_param_name(flag)])
+    for flag, field, _ in BOOLEAN_FLAGS:
+        if options.get(_param_name(flag)) is not None:
+            set_field(cfg, field, options[_param_name(flag)])
+    for item in env_args:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--env-arg needs KEY=VALUE, got {item!r}")
+        try:
+            cfg.env.kwargs[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            cfg.env.kwargs[key] = raw
+    return cfg.check()
+
+
+def write_run_config(out: Path, cfg: Config, fresh: bool) -> None:
+    """config.json of the run, replaced atomically (a resumed run may change its limits)."""
+    out.mkdir(parents=True, exist_ok=True)
+    if fresh and any(out.iterdir()):
+        raise UserError(f"{out} already holds files; choose a new --out directory, or --resume")
+    fd, temp = tempfile.mkstemp(dir=out, prefix=f".tmp-{CONFIG_FILE}.")
+    with os.fdopen(fd, "w") as file:
+        file.write(cfg.to_json())
+    os.replace(temp, out / CONFIG_FILE)

@@ -1,0 +1,58 @@
+"""``a3c2 worker``: one worker process of a run, on any machine that reaches the server.
+
+It needs no preset: the run's config comes from the server with the parameters. It waits (with
+backoff, saying so once) while the server is not there, carries on when it comes back, and
+exits 0 when the run is over (``ctl/stop``) or on SIGTERM / SIGINT.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import socket
+import threading
+
+import click
+
+from a3c2.cli.errors import UserError
+from a3c2.cli.server import checked_run_name, install_stop_signals, zenoh_options
+from a3c2.config import ConfigError
+from a3c2.keys import validate_name
+from a3c2.transport import TransportError
+from worker.process import open_worker_session, run_worker, say_on_stderr
+from worker.zenoh_service import StopRequested
+
+
+def default_worker_id() -> str:
+    host = re.sub(r"[^A-Za-z0-9_.-]", "-", socket.gethostname()) or "host"
+    return f"{host}-{os.getpid()}"
+
+
+@click.command("worker")
+@zenoh_options(listen=False)
+@click.option("--id", "worker_id", default=None, help="worker id, unique in the run (default: <host>-<pid>)")
+@click.option("--envs-per-worker", type=click.IntRange(min=1), default=None,
+              help="B, vectorized env copies (default: the run's)")
+@click.option("--seed", type=int, default=None, help="seed (default: the run's seed + a number from the id)")
+def worker(run, connect, zenoh_config, worker_id, envs_per_worker, seed):
+    """Act in B environments, push gradients to the run's server, receive its parameters."""
+    run = checked_run_name(run)
+    try:
+        worker_id = validate_name(worker_id or default_worker_id(), "worker id")
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    stop = threading.Event()
+    install_stop_signals(lambda _reason: stop.set())
+    say = say_on_stderr(worker_id)
+    try:
+        session = open_worker_session(list(connect), zenoh_config, stop, say)
+    except TransportError as e:
+        raise UserError(str(e)) from None
+    except StopRequested:
+        return
+    with session:
+        try:
+            reason = run_worker(session, run, worker_id, stop, envs_per_worker, seed)
+        except ConfigError as e:
+            raise UserError(f"the server's config does not fit this worker: {e}") from None
+    say(f"stopped ({reason})")

@@ -1,0 +1,179 @@
+"""What an agent does at each step, without any transport: the pure core of an agent node.
+
+Given the observation of step t and the messages that arrived for step t - 1, it builds the
+actor's received-communication input through ``a3c2.channel`` exactly as training does:
+``draw`` decides topology (from the world's account of step t - 1: who was in the team, whom
+the environment let this agent hear), the injected loss, noise and jumble; a message that did
+not arrive (lost by the network, late, stale, malformed, or its sender's node is gone) is one
+more dropped message on top of the injected loss; ``Channel.receive`` then maps what was
+delivered to slots or an aggregate, with rc_initial for everything missing. The agent then
+computes its own message for step t and picks an action (greedy, or sampled as training does).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from a3c2.channel import Channel, draw, topology_mask
+from a3c2.config import Config
+from a3c2.rollout import sample_actions
+from deploy.messages import Message, Observation, Report
+from deploy.team_layout import TeamLayout
+from deploy.policy import AgentPolicy
+
+LATENCY_SAMPLE_CAP = 200_000  # per agent; beyond it a uniform reservoir sample is kept
+
+
+@dataclass
+class ChannelCounters:
+    """One receiver's account of the channel (summed over agents for the run)."""
+
+    sent: int = 0  # messages this agent published
+    attempted: int = 0  # messages the topology allowed to reach it (senders present, same episode)
+    delivered: int = 0
+    lost_injected: int = 0  # dropped by the injected P_loss
+    lost_real: int = 0  # not dropped by P_loss, yet not there in time (network, timing, dead node)
+    jumbled: int = 0  # steps at which it got the jumbled sum of what it received
+    stale: int = 0  # a sender's newest message was for another step when this one was needed
+    malformed_msg: int = 0
+    malformed_obs: int = 0
+    steps: int = 0
+    parts_ended: int = 0  # end notices seen (a newer observation may replace one: newest wins)
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class LatencySamples:
+    """One-way message latencies in microseconds, capped by reservoir sampling."""
+
+    rng: np.random.Generator
+    values: list = field(default_factory=list)
+    seen: int = 0
+
+    def add(self, micros: float) -> None:
+        self.seen += 1
+        if len(self.values) < LATENCY_SAMPLE_CAP:
+            self.values.append(micros)
+            return
+        k = int(self.rng.integers(0, self.seen))
+        if k < LATENCY_SAMPLE_CAP:
+            self.values[k] = micros
+
+    def array(self) -> np.ndarray:
+        return np.asarray(self.values, np.float32)
+
+
+class AgentCore:
+    def __init__(self, cfg: Config, team: TeamLayout, agent: int, policy: AgentPolicy, seed: int,
+                 greedy: bool = True):
+        self.cfg, self.team, self.agent, self.policy, self.greedy = cfg, team, agent, policy, greedy
+        self.num_agents = len(team.agents)
+        self.cc = cfg.model.comm_channels
+        self.channel = Channel(cfg.channel, self.num_agents, self.cc)
+        self.rng = np.random.default_rng(seed)
+        self.gen = torch.Generator().manual_seed(seed)
+        self.counters = ChannelCounters()
+        self.latency = LatencySamples(np.random.default_rng(seed + 1))
+        self._last_step: tuple[int, int] | None = None
+        self._hidden = torch.zeros(1, policy.gru_size) if policy.gru_size else None
+
+    # --- before acting -------------------------------------------------------------------
+    def worth_waiting_for(self, o: Observation) -> np.ndarray:
+        """[J] bool: senders whose message for step t - 1 should be on its way (they were there,
+        this agent may hear them, and their node acted in time)."""
+        return self.allowed_senders(o) & o.prev_acted
+
+    def note_arrival(self, m: Message, arrival_ns: int) -> None:
+        self.latency.add(max(arrival_ns - m.sent_ns, 0) / 1000.0)
+
+    def usable(self, m: Message | None, o: Observation) -> bool:
+        """A message counts only for the exact step it was sent for: t - 1 of this episode."""
+        return m is not None and m.episode == o.episode and m.step == o.step - 1
+
+    # --- acting ----------------------------------------------------------------------------
+    def decide(self, o: Observation, received: dict[int, Message]) -> tuple[int, np.ndarray]:
+        """The action for step t and this agent's message for step t, from ``received`` (sender
+        index -> message; only those usable for step t - 1 are taken)."""
+        rc = self._received_input(o, received)
+        obs = torch.from_numpy(np.array(o.obs, np.float32))[None]
+        hidden = self._hidden_for(o)
+        message = self.policy.message(obs)
+        logits, hidden = self.policy.logits(obs, rc[None], hidden)
+        self._hidden = hidden
+        action = int(sample_actions(logits, self.gen, self.greedy)[0])
+        self._last_step = (o.episode, o.step)
+        self.counters.steps += 1
+        self.counters.sent += int(self.cc > 0)
+        return action, message[0].numpy()
+
+    def faults(self) -> dict:
+        c = self.cfg.channel
+        return {"p_loss": float(c.p_loss), "noise": float(c.noise), "p_jumble": float(c.p_jumble)}
+
+    def report(self) -> Report:
+        return Report(self.agent, self.counters.as_dict(), self.latency.array(), self.faults())
+
+    def end_part(self) -> None:
+        self.counters.parts_ended += 1
+        self._last_step = None
+
+    # --- the channel -------------------------------------------------------------------------
+    def allowed_senders(self, o: Observation) -> np.ndarray:
+        """Row of training's ``draw`` topology for this receiver, from the world's account of t - 1."""
+        if self.cc == 0 or o.step == 0:
+            return np.zeros(self.num_agents, bool)
+        return topology_mask(self.cfg.channel, self.num_agents, self._graph(o), 1)[0, self.agent] & o.prev_senders
+
+    def _graph(self, o: Observation) -> np.ndarray | None:
+        if o.prev_hears is None:
+            return None
+        g = np.zeros((1, self.num_agents, self.num_agents), bool)
+        g[0, self.agent] = o.prev_hears
+        return g
+
+    def _draw(self, o: Observation):
+        """Training's draw for the messages of step t - 1, with this agent the only receiver."""
+        receivers = np.zeros((1, self.num_agents), bool)
+        receivers[0, self.agent] = True
+        return draw(self.cfg.channel, self.rng, self.cc, self._graph(o), o.prev_senders[None].copy(), receivers,
+                    np.array([o.step > 0]))
+
+    def _received_input(self, o: Observation, received: dict[int, Message]) -> torch.Tensor:
+        j, r = self.num_agents, self.agent
+        if self.channel.rc_dim == 0:
+            return torch.zeros(0)
+        draws = self._draw(o)
+        sent = np.zeros((1, j, self.team.message_dim), np.float32)
+        arrived = np.zeros(j, bool)
+        for s, m in received.items():
+            if s != r and self.usable(m, o):
+                sent[0, s] = m.content
+                arrived[s] = True
+        injected = draws.delivered[0, r] > 0
+        delivered = draws.delivered.copy()
+        delivered[0, r] = injected & arrived
+        c = self.counters
+        c.attempted += draws.attempted
+        c.lost_injected += draws.lost
+        c.lost_real += int((injected & ~arrived).sum())
+        c.delivered += int(delivered[0, r].sum())
+        if draws.jumbled is not None and draws.jumbled[0, r] and delivered[0, r].any():
+            c.jumbled += 1
+        as_t = torch.from_numpy
+        rc = self.channel.receive(
+            as_t(sent), as_t(delivered), as_t(draws.noise) if draws.noise is not None else None,
+            as_t(draws.jumbled) if draws.jumbled is not None else None)
+        return rc[0, r]
+
+    def _hidden_for(self, o: Observation) -> torch.Tensor | None:
+        # Training carries the GRU state only between consecutive steps of one episode.
+        if self._hidden is None:
+            return None
+        if self._last_step != (o.episode, o.step - 1):
+            return torch.zeros(1, self.policy.gru_size)
+        return self._hidden

@@ -1,0 +1,121 @@
+"""What an agent node's Zenoh callbacks hand to its main loop.
+
+The observation is kept as a ``zenoh.handlers.RingChannel(1)`` keeps samples: one slot, the
+newest wins, so a node that fell behind acts on the newest observation, never on a backlog.
+
+Each teammate's messages are kept the same way with two slots instead of one: its newest
+message and the one before. The world steps only when every node has acted, so a teammate can be
+at most one step ahead: it may already have published its step-t message while this node, woken
+by the same step-t observation, still needs the teammate's step t - 1 one. With one slot that
+newer message hides the needed one; on a loaded machine (measured: 4 nodes on 2 cores) this lost
+9 to 12 % of the messages, since a process scheduled late finds both samples in its sockets and
+Zenoh hands them over in no particular order. Two slots keep exactly the messages a step can use
+and nothing older.
+
+This is written out rather than using RingChannel itself because the main loop must wait with a
+timeout (to notice a stop or a vanished world, and to give a late message a bounded wait) and
+``Handler.recv()`` has none; polling ``try_recv`` in 40 node processes on a few cores would burn
+the CPU the nodes need. The callbacks only copy bytes and notify (they run on Zenoh's threads).
+When an observation arrives its callback freezes the message slots as they are at that instant.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import zenoh
+
+from deploy.messages import is_stop
+
+MESSAGE_SLOTS = 2
+
+
+@dataclass(frozen=True)
+class Arrival:
+    payload: bytes
+    arrival_ns: int
+
+
+class Inbox:
+    def __init__(self, me: str, run: str):
+        self.me, self.run = me, run
+        # One lock, two conditions: a teammate's message must not wake a main loop that waits
+        # for its observation (with 40 nodes that is ~40 needless wake-ups per message).
+        lock = threading.Lock()
+        self._cond = threading.Condition(lock)  # observation, stop, world
+        self._news = threading.Condition(lock)  # messages
+        self._obs: tuple[Arrival, dict[str, tuple[Arrival, ...]]] | None = None
+        self._msgs: dict[str, tuple[Arrival, ...]] = {}  # sender -> newest first
+        self.stopped = False
+        self.world_seen = False
+        self.world_lost = False
+
+    # --- Zenoh callbacks ----------------------------------------------------------------------
+    def on_observation(self, sample) -> None:
+        arrival = Arrival(sample.payload.to_bytes(), time.time_ns())
+        with self._cond:
+            self._obs = (arrival, dict(self._msgs))
+            self._cond.notify_all()
+
+    def on_message(self, sample) -> None:
+        sender = str(sample.key_expr).rpartition("/")[2]
+        if sender == self.me:
+            return
+        arrival = Arrival(sample.payload.to_bytes(), time.time_ns())
+        with self._news:
+            self._msgs[sender] = (arrival, *self._msgs.get(sender, ()))[:MESSAGE_SLOTS]
+            self._news.notify_all()
+
+    def on_stop(self, sample) -> None:
+        if not is_stop(sample.payload.to_bytes(), self.run):
+            return
+        self.request_stop()
+
+    def request_stop(self) -> None:
+        """Stop from this process too (SIGTERM): the node leaves as on the run's stop."""
+        with self._cond:
+            self.stopped = True
+            self._cond.notify_all()
+            self._news.notify_all()
+
+    def on_world_liveliness(self, sample) -> None:
+        with self._cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.world_seen = True
+            else:
+                self.world_lost = True
+            self._cond.notify_all()
+            self._news.notify_all()
+
+    # --- main loop ------------------------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        return self.stopped or self.world_lost
+
+    def next_observation(self, timeout: float) -> tuple[Arrival, dict[str, tuple[Arrival, ...]]] | None:
+        """The newest observation with the message slots frozen at its arrival, or None after
+        ``timeout`` seconds or once the node must stop."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._obs is not None or self.done, timeout)
+            item, self._obs = self._obs, None
+            return None if self.done else item
+
+    def wait_for_world(self, timeout: float) -> bool:
+        with self._cond:
+            return self._cond.wait_for(lambda: self.world_seen or self.done, timeout) and self.world_seen
+
+    def messages(self, sender: str) -> tuple[Arrival, ...]:
+        """The sender's newest messages, newest first."""
+        with self._cond:
+            return self._msgs.get(sender, ())
+
+    def wait_for_news(self, seen: dict[str, tuple[Arrival, ...]], deadline: float) -> None:
+        """Wait until a sender in ``seen`` has a message not noted there, or ``deadline``
+        (time.monotonic())."""
+        def news():
+            return any(self._msgs.get(s, ()) != a for s, a in seen.items()) or self.done
+
+        with self._news:
+            self._news.wait_for(news, max(deadline - time.monotonic(), 0.0))

@@ -1,0 +1,225 @@
+"""The payloads of distributed execution, on the wire schema of ``a3c2.wire`` (msgpack maps with
+schema, kind and run; arrays as dtype/shape/bytes), and their validation.
+
+| key                   | kind            | fields                                                       |
+|-----------------------|-----------------|--------------------------------------------------------------|
+| ``deploy/obs/<a>``    | ``deploy_obs``  | agent, episode, step, ended, obs [D] float32, prev_senders,  |
+|                       |                 | prev_hears (or nil), prev_acted ([J] bool each), sent_ns     |
+| ``deploy/act/<a>``    | ``deploy_act``  | agent, episode, step, action, sent_ns                        |
+| ``deploy/act/<a>``    | ``deploy_report`` | agent, counters (str -> int), latency_us [N] float32,      |
+|                       |                 | faults (p_loss, noise, p_jumble: floats)                     |
+| ``deploy/msg/<a>``    | ``deploy_msg``  | agent, episode, step, content [message_dim] float32, sent_ns |
+
+``prev_*`` describe the step before ``step`` (the one whose messages arrive now): who was in the
+team and sent (``prev_senders``, all false at an episode's first step, since nothing crosses an
+episode boundary), whom this agent heard by the environment's communication graph
+(``prev_hears``; nil where the environment does not restrict hearing) and whose action reached
+the world in time (``prev_acted``: the senders worth waiting for). ``ended`` tells an agent its
+part of the episode is over (no action is expected). ``sent_ns`` is the sender's wall clock
+(``time.time_ns``): on one machine, receive time minus it is the message latency.
+
+The report travels on the agent's action key because it is the one agent -> world stream of
+DESIGN.md's table; its kind tells it apart.
+
+Every decoder refuses (``WireError``) what is not exactly this: wrong kind or run, a name that is
+not the key's, an index out of range, an array of the wrong dtype or shape, NaN or Inf.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from a3c2.wire import WireError, decode_array, decode_message, encode_array, encode_message
+from deploy.team_layout import TeamLayout
+
+OBS, ACT, REPORT, MSG = "deploy_obs", "deploy_act", "deploy_report", "deploy_msg"
+STOP = "stop"  # the run's ctl/stop, as the training processes write it
+MAX_STEP_BYTES = 1 << 16  # an observation, action or message; generous for J = 40
+MAX_REPORT_BYTES = 8 << 20  # a report carries up to MAX_LATENCY_SAMPLES float32 latencies
+MAX_LATENCY_SAMPLES = 500_000
+FAULTS = ("p_loss", "noise", "p_jumble")
+
+
+@dataclass(frozen=True)
+class Observation:
+    agent: int
+    episode: int
+    step: int
+    ended: bool
+    obs: np.ndarray
+    prev_senders: np.ndarray  # [J] bool
+    prev_hears: np.ndarray | None  # [J] bool, None: the environment lets everyone hear everyone
+    prev_acted: np.ndarray  # [J] bool
+    sent_ns: int
+
+
+@dataclass(frozen=True)
+class Action:
+    agent: int
+    episode: int
+    step: int
+    action: int
+    sent_ns: int
+
+
+@dataclass(frozen=True)
+class Message:
+    agent: int
+    episode: int
+    step: int
+    content: np.ndarray
+    sent_ns: int
+
+
+@dataclass(frozen=True)
+class Report:
+    agent: int
+    counters: dict
+    latency_us: np.ndarray
+    faults: dict  # the injected channel faults this receiver applied: p_loss, noise, p_jumble
+
+
+# ---------------------------------------------------------------------------------------------
+# Encoding
+
+
+def encode_observation(run: str, team: TeamLayout, o: Observation) -> bytes:
+    return encode_message(OBS, run, {
+        "agent": team.agents[o.agent], "episode": o.episode, "step": o.step, "ended": o.ended,
+        "obs": encode_array(np.asarray(o.obs, np.float32)),
+        "prev_senders": encode_array(np.asarray(o.prev_senders, bool)),
+        "prev_hears": None if o.prev_hears is None else encode_array(np.asarray(o.prev_hears, bool)),
+        "prev_acted": encode_array(np.asarray(o.prev_acted, bool)), "sent_ns": o.sent_ns,
+    })
+
+
+def encode_action(run: str, team: TeamLayout, a: Action) -> bytes:
+    return encode_message(ACT, run, {"agent": team.agents[a.agent], "episode": a.episode, "step": a.step,
+                                     "action": a.action, "sent_ns": a.sent_ns})
+
+
+def encode_msg(run: str, team: TeamLayout, m: Message) -> bytes:
+    return encode_message(MSG, run, {"agent": team.agents[m.agent], "episode": m.episode, "step": m.step,
+                                     "content": encode_array(np.asarray(m.content, np.float32)),
+                                     "sent_ns": m.sent_ns})
+
+
+def encode_report(run: str, team: TeamLayout, r: Report) -> bytes:
+    latency = np.asarray(r.latency_us, np.float32)[:MAX_LATENCY_SAMPLES]
+    return encode_message(REPORT, run, {"agent": team.agents[r.agent], "counters": dict(r.counters),
+                                        "latency_us": encode_array(latency), "faults": dict(r.faults)})
+
+
+def encode_stop(run: str, reason: str) -> bytes:
+    return encode_message(STOP, run, {"reason": reason})
+
+
+# ---------------------------------------------------------------------------------------------
+# Decoding
+
+
+def is_stop(data: bytes, run: str) -> bool:
+    """Only a well-formed stop of this run counts: a stray publication must not end it."""
+    try:
+        decode_message(data, STOP, run, 1 << 16)
+    except WireError:
+        return False
+    return True
+
+
+def decode_observation(data: bytes, run: str, team: TeamLayout, expected_agent: int) -> Observation:
+    m = decode_message(data, OBS, run, MAX_STEP_BYTES)
+    agent = _agent_field(m, team, expected_agent)
+    j = len(team.agents)
+    hears = m.get("prev_hears", None)
+    return Observation(
+        agent=agent, episode=_count(m, "episode"), step=_count(m, "step"), ended=_flag(m, "ended"),
+        obs=_finite_floats(m, "obs", (team.obs_dims[agent],)),
+        prev_senders=_bools(m, "prev_senders", j),
+        prev_hears=None if hears is None else _bools(m, "prev_hears", j),
+        prev_acted=_bools(m, "prev_acted", j), sent_ns=_count(m, "sent_ns"))
+
+
+def decode_from_agent(data: bytes, run: str, team: TeamLayout, expected_agent: int) -> Action | Report:
+    """An action or a final report, whichever kind ``data`` is (both use the agent's act key)."""
+    m = decode_message(data, None, run, MAX_REPORT_BYTES)
+    if m["kind"] == REPORT:
+        return _report(m, team, expected_agent)
+    if m["kind"] != ACT:
+        raise WireError("wrong_kind", f"message kind {m['kind']!r} on an action key")
+    if len(data) > MAX_STEP_BYTES:
+        raise WireError("too_large", f"{len(data)} bytes is over the limit of {MAX_STEP_BYTES}")
+    agent = _agent_field(m, team, expected_agent)
+    action = m.get("action")
+    if type(action) is not int or not 0 <= action < team.num_actions[agent]:
+        raise WireError("bad_action", f"action {action!r} is not in [0, {team.num_actions[agent]})")
+    return Action(agent, _count(m, "episode"), _count(m, "step"), action, _count(m, "sent_ns"))
+
+
+def decode_msg(data: bytes, run: str, team: TeamLayout, expected_agent: int) -> Message:
+    m = decode_message(data, MSG, run, MAX_STEP_BYTES)
+    agent = _agent_field(m, team, expected_agent)
+    return Message(agent, _count(m, "episode"), _count(m, "step"),
+                   _finite_floats(m, "content", (team.message_dim,)), _count(m, "sent_ns"))
+
+
+def _report(m: dict, team: TeamLayout, expected_agent: int) -> Report:
+    agent = _agent_field(m, team, expected_agent)
+    counters = m.get("counters")
+    if not isinstance(counters, dict) or not all(
+            isinstance(k, str) and type(v) is int and v >= 0 for k, v in counters.items()):
+        raise WireError("malformed", "report counters must map names to non-negative ints")
+    latency = _array(m, "latency_us")
+    if latency.dtype != np.float32 or latency.ndim != 1 or latency.size > MAX_LATENCY_SAMPLES:
+        raise WireError("bad_shape", "latency_us must be a 1-d float32 array")
+    faults = m.get("faults")
+    if not isinstance(faults, dict) or set(faults) != set(FAULTS) or not all(
+            type(v) is float and 0.0 <= v < float("inf") for v in faults.values()):
+        raise WireError("malformed", f"report faults must map {', '.join(FAULTS)} to finite non-negative floats")
+    return Report(agent, counters, latency, faults)
+
+
+def _agent_field(m: dict, team: TeamLayout, expected: int) -> int:
+    index = team.index(m.get("agent"))
+    if index != expected:
+        raise WireError("wrong_agent", f"payload of {team.agents[index]!r} on the key of {team.agents[expected]!r}")
+    return index
+
+
+def _count(m: dict, name: str) -> int:
+    value = m.get(name)
+    if type(value) is not int or value < 0:
+        raise WireError("malformed", f"{name} must be a non-negative int, got {value!r}")
+    return value
+
+
+def _flag(m: dict, name: str) -> bool:
+    value = m.get(name)
+    if type(value) is not bool:
+        raise WireError("malformed", f"{name} must be a bool, got {value!r}")
+    return value
+
+
+def _array(m: dict, name: str) -> np.ndarray:
+    if name not in m:
+        raise WireError("malformed", f"{name} is missing")
+    return decode_array(m[name])
+
+
+def _finite_floats(m: dict, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    a = _array(m, name)
+    if a.dtype != np.float32 or a.shape != shape:
+        raise WireError("bad_shape", f"{name} is {a.dtype}{list(a.shape)}, expected float32{list(shape)}")
+    if not np.isfinite(a).all():
+        raise WireError("not_finite", f"{name} holds NaN or Inf")
+    return a
+
+
+def _bools(m: dict, name: str, j: int) -> np.ndarray:
+    a = _array(m, name)
+    if a.dtype != np.bool_ or a.shape != (j,):
+        raise WireError("bad_shape", f"{name} is {a.dtype}{list(a.shape)}, expected bool[{j}]")
+    return a
+

@@ -1,0 +1,86 @@
+"""One agent's deployed networks: its group's actor and communication network, nothing else.
+
+An agent node never holds the critic (it is only a training device) nor another group's
+networks: ``load_agent_policy`` keeps the ``actor*`` and ``comm.*`` tensors of the agent's group
+and refuses a checkpoint that lacks any of them or has them in another shape.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from a3c2.config import Config, ConfigError
+from a3c2.networks import GroupNets, GroupSpec
+from a3c2.team import group_specs
+from a3c2.team_builder import EnvShape
+from a3c2.trained_team import load_run
+
+# Parameter prefixes of the networks an agent executes with (the GRU actor has three parts).
+ACTING_PREFIXES = ("actor.", "actor_body.", "actor_gru_cell.", "actor_head.", "comm.")
+
+
+@dataclass
+class AgentPolicy:
+    spec: GroupSpec
+    nets: GroupNets  # without its critic
+    gru_size: int
+
+    @torch.no_grad()
+    def message(self, obs: torch.Tensor) -> torch.Tensor:
+        """[1, D] -> [1, message_dim] (empty without communication)."""
+        if self.spec.message_dim == 0:
+            return obs.new_zeros(1, 0)
+        return self.nets.messages(obs)
+
+    @torch.no_grad()
+    def logits(self, obs: torch.Tensor, rc: torch.Tensor, hidden: torch.Tensor | None):
+        return self.nets.logits(obs, rc, hidden)
+
+
+def group_of(cfg: Config, shape: EnvShape, agent: int) -> GroupSpec:
+    specs = group_specs(cfg, shape.num_agents, shape.roles, shape.obs_dims, shape.num_actions, shape.state_dim)
+    return next(s for s in specs if agent in s.agents)
+
+
+def acting_networks(cfg: Config, spec: GroupSpec) -> GroupNets:
+    nets = GroupNets(spec, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru)
+    del nets.critic  # built by the constructor, never loaded or used here
+    return nets
+
+
+def load_acting_params(nets: GroupNets, group: str, params: dict) -> None:
+    """Copy the group's actor and communication tensors into ``nets``; anything off is a ConfigError."""
+    tensors = params.get(group)
+    if tensors is None:
+        raise ConfigError(f"checkpoint has no parameter group {group!r}")
+    with torch.no_grad():
+        for name, p in nets.named_parameters():
+            got = tensors.get(name)
+            if got is None or tuple(got.shape) != tuple(p.shape):
+                have = None if got is None else tuple(got.shape)
+                raise ConfigError(f"checkpoint tensor {group}/{name} has shape {have}, the network needs {tuple(p.shape)}")
+            p.copy_(torch.from_numpy(np.array(got, np.float32)))
+
+
+def policy_from_params(cfg: Config, shape: EnvShape, agent: int, params: dict) -> AgentPolicy:
+    spec = group_of(cfg, shape, agent)
+    nets = acting_networks(cfg, spec)
+    acting = {n: a for n, a in params.get(spec.name, {}).items() if n.startswith(ACTING_PREFIXES)}
+    load_acting_params(nets, spec.name, {spec.name: acting})
+    nets.eval()
+    return AgentPolicy(spec, nets, nets.gru_size)
+
+
+def load_agent_policy(run_dir: Path, cfg: Config, shape: EnvShape, agent: int) -> AgentPolicy:
+    """The agent's policy from a run directory (``cfg`` is the run's config, overrides applied).
+
+    The checkpoint file is read and verified whole (its sha256 covers all of it); only the
+    group's acting tensors are kept."""
+    _, params, meta = load_run(run_dir)
+    if meta.get("env") not in (None, cfg.env.name):
+        raise ConfigError(f"checkpoint was trained on {meta.get('env')!r}, config says {cfg.env.name!r}")
+    return policy_from_params(cfg, shape, agent, params)

@@ -1,0 +1,58 @@
+"""What every node of a deployment knows of the team: agent names in the environment's order,
+observation sizes, action counts and the message size. Both ends build it from the run's config,
+so nothing of it travels on the wire."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+import envs
+from a3c2.channel import message_dim
+from a3c2.config import Config
+from a3c2.wire import WireError
+
+
+@dataclass(frozen=True)
+class TeamLayout:
+    agents: tuple[str, ...]
+    obs_dims: tuple[int, ...]
+    num_actions: tuple[int, ...]
+    message_dim: int
+
+    def index(self, name) -> int:
+        """The index of an agent named in a payload; any other value is a WireError."""
+        if not isinstance(name, str) or name not in self.agents:
+            raise WireError("unknown_agent", f"agent {name!r} is not one of the team's")
+        return self.agents.index(name)
+
+    def resolve(self, agent_id: str) -> int:
+        """The index of ``agent_id``: an agent name, or its index in the environment's order."""
+        if agent_id in self.agents:
+            return self.agents.index(agent_id)
+        if agent_id.isdigit() and int(agent_id) < len(self.agents):
+            return int(agent_id)
+        raise ValueError(f"unknown agent {agent_id!r}; agents are {', '.join(self.agents)} (or 0..{len(self.agents) - 1})")
+
+
+def layout_of(env, cfg: Config) -> TeamLayout:
+    agents = tuple(env.possible_agents)
+    return TeamLayout(
+        agents=agents,
+        obs_dims=tuple(int(np.prod(env.observation_space(a).shape)) for a in agents),
+        num_actions=tuple(int(env.action_space(a).n) for a in agents),
+        message_dim=message_dim(cfg.channel, len(agents), cfg.model.comm_channels),
+    )
+
+
+def make_env(cfg: Config):
+    return envs.make(cfg.env.name, **cfg.env.kwargs)
+
+
+def team_layout(cfg: Config) -> TeamLayout:
+    env = make_env(cfg)
+    try:
+        return layout_of(env, cfg)
+    finally:
+        env.close()

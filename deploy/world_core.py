@@ -1,0 +1,200 @@
+"""The environment side of a deployment, without any transport: the pure core of the world node.
+
+It owns one PettingZoo ParallelEnv (``envs.make``) and, per step, says which agents must act
+and what each is told (its observation and the world's account of the previous step), then steps
+the environment with the actions that arrived, filling the misses with the agent's last action
+of the episode (or a fixed action), and books returns and the environment's episode metrics.
+
+Returns are booked as training books them (``envs.vector.EpisodeBook``): the sum of the
+agents' rewards per step, or the team reward once where the environment hands every agent the
+same reward. Episodes follow each other in one environment copy seeded once, the way copy b of
+``evaluate``'s vectorized environment runs, so a greedy deployed team without faults replays
+the same episodes as ``evaluate`` on one copy with the same seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from deploy.messages import Observation
+from deploy.team_layout import TeamLayout
+
+
+@dataclass
+class EpisodeEnd:
+    record: dict  # return, length and the environment's metrics (what ``evaluate`` averages)
+    missed: int  # actions of agents with a node that did not arrive in time
+    defaulted: int  # actions of agents without a node, filled in by the world
+
+
+@dataclass
+class StepOutcome:
+    ended: list[int]  # agents whose part ended at this step (left the map, or the episode is over)
+    final_obs: dict[int, np.ndarray]
+    episode_end: EpisodeEnd | None
+
+
+@dataclass
+class WorldRun:
+    """What the world saw: finished episodes, membership changes and its own counters."""
+
+    episodes: list[EpisodeEnd] = field(default_factory=list)
+    joined: list[dict] = field(default_factory=list)
+    lost: list[dict] = field(default_factory=list)
+    malformed_actions: int = 0
+    stale_actions: int = 0
+    observations_sent: int = 0
+    steps: int = 0
+    wall_s: float = 0.0
+    reports: dict = field(default_factory=dict)  # agent name -> its final Report
+
+
+@dataclass
+class _Previous:
+    """The world's account of the step just taken, told to the agents at the next one."""
+
+    senders: np.ndarray
+    hears: np.ndarray | None  # [J, J] hears[receiver, sender]
+    acted: np.ndarray
+
+    @classmethod
+    def silent(cls, j: int, restricted: bool) -> "_Previous":
+        return cls(np.zeros(j, bool), np.zeros((j, j), bool) if restricted else None, np.zeros(j, bool))
+
+
+@dataclass
+class WorldCounters:
+    steps: int = 0
+    actions_received: int = 0
+    actions_missed: int = 0
+    actions_defaulted: int = 0
+    per_agent_missed: dict = field(default_factory=dict)
+
+
+class WorldCore:
+    def __init__(self, env, team: TeamLayout, seed: int, miss_action: str | int = "last"):
+        check_miss_action(team, miss_action)
+        self.env, self.team, self.seed, self.miss_action = env, team, seed, miss_action
+        self.num_agents = len(team.agents)
+        self.restricted = restricts_hearing(env)
+        self.shared = shares_reward(env)
+        self.counters = WorldCounters()
+        self.episode = -1
+        self.t = 0
+        self._obs: dict[str, np.ndarray] = {}
+        self._prev = _Previous.silent(self.num_agents, self.restricted)
+        self._return = 0.0
+        self._last_action: dict[int, int] = {}
+        self._missed = self._defaulted = 0
+
+    def begin_episode(self) -> None:
+        # Seeded once: later episodes continue the environment's own generator, as evaluate's do.
+        self._obs, _ = self.env.reset(seed=self.seed if self.episode < 0 else None)
+        self.episode += 1
+        self.t = 0
+        self._prev = _Previous.silent(self.num_agents, self.restricted)
+        self._return = 0.0
+        self._last_action = {}
+        self._missed = self._defaulted = 0
+
+    def live(self) -> list[int]:
+        """Agents in the team now: each must act at this step."""
+        return [self.team.agents.index(a) for a in self.env.agents]
+
+    def observation(self, agent: int, sent_ns: int = 0) -> Observation:
+        p = self._prev
+        return Observation(
+            agent=agent, episode=self.episode, step=self.t, ended=False,
+            obs=np.asarray(self._obs[self.team.agents[agent]], np.float32).ravel(),
+            prev_senders=p.senders, prev_hears=None if p.hears is None else p.hears[agent],
+            prev_acted=p.acted, sent_ns=sent_ns)
+
+    def ended_notice(self, agent: int, final_obs: np.ndarray, sent_ns: int = 0) -> Observation:
+        j = self.num_agents
+        return Observation(agent, self.episode, self.t, True, np.asarray(final_obs, np.float32).ravel(),
+                           np.zeros(j, bool), None, np.zeros(j, bool), sent_ns)
+
+    def step(self, actions: dict[int, int], with_node: set[int]) -> StepOutcome:
+        """Step with the actions that arrived; live agents in ``with_node`` that did not send one
+        missed the deadline, the others have no node. Both get the default action."""
+        live = self.live()
+        senders = np.zeros(self.num_agents, bool)
+        senders[live] = True
+        hears = self._hearing() if self.restricted else None
+        chosen = {j: self._action_or_default(j, actions, with_node) for j in live}
+        acted = np.zeros(self.num_agents, bool)
+        acted[[j for j in live if j in actions]] = True
+        before = [self.team.agents[j] for j in live]
+        obs, rewards, terms, truncs, infos = self.env.step({self.team.agents[j]: a for j, a in chosen.items()})
+        self._book(rewards)
+        self.t += 1
+        self.counters.steps += 1
+        over = not self.env.agents
+        ended = [self.team.agents.index(a) for a in before if over or terms.get(a) or truncs.get(a)]
+        final = {j: obs[self.team.agents[j]] for j in ended if self.team.agents[j] in obs}
+        self._obs = {a: obs[a] for a in self.env.agents}
+        self._prev = _Previous(senders, hears, acted)
+        end = self._close_episode(infos) if over else None
+        return StepOutcome(ended, final, end)
+
+    def _action_or_default(self, j: int, actions: dict[int, int], with_node: set[int]) -> int:
+        c = self.counters
+        if j in actions:
+            c.actions_received += 1
+            self._last_action[j] = actions[j]
+            return actions[j]
+        if j in with_node:
+            c.actions_missed += 1
+            c.per_agent_missed[self.team.agents[j]] = c.per_agent_missed.get(self.team.agents[j], 0) + 1
+            self._missed += 1
+        else:
+            c.actions_defaulted += 1
+            self._defaulted += 1
+        if self.miss_action == "last":
+            return self._last_action.get(j, 0)
+        return int(self.miss_action)
+
+    def _hearing(self) -> np.ndarray:
+        g = np.zeros((self.num_agents, self.num_agents), bool)
+        for receiver, senders in self.env.communication_graph().items():
+            r = self.team.agents.index(receiver)
+            for s in senders:
+                g[r, self.team.agents.index(s)] = True
+        return g
+
+    def _book(self, rewards: dict) -> None:
+        # As EpisodeBook: absent agents count as 0, a shared team reward counts once.
+        r = np.zeros(self.num_agents, np.float64)
+        for a, value in rewards.items():
+            r[self.team.agents.index(a)] = value
+        self._return += float(r.max() if self.shared else r.sum())
+
+    def _close_episode(self, infos: dict) -> EpisodeEnd:
+        if hasattr(self.env, "episode_metrics"):
+            metrics = dict(self.env.episode_metrics())
+        else:
+            metrics = dict(next((i for i in infos.values() if i), {}))
+        record = {"return": self._return, "length": self.t, **metrics}
+        return EpisodeEnd(record, self._missed, self._defaulted)
+
+
+def check_miss_action(team: TeamLayout, miss_action: str | int) -> None:
+    if miss_action != "last" and not (isinstance(miss_action, int) and 0 <= miss_action < min(team.num_actions)):
+        raise ValueError(f"the miss action must be 'last' or an action every agent has (0..{min(team.num_actions) - 1}), "
+                         f"got {miss_action!r}")
+
+
+def restricts_hearing(env) -> bool:
+    """Whether the environment's communication graph restricts who hears whom (as the
+    vectorized forms decide it: a core's ``has_graph``, or a ParallelEnv's own flag)."""
+    core = getattr(env, "core", None)
+    if core is not None:
+        return bool(core.has_graph)
+    return hasattr(env, "communication_graph") and bool(getattr(env, "has_graph", False))
+
+
+def shares_reward(env) -> bool:
+    core = getattr(env, "core", None)
+    return bool(core.shared_reward if core is not None else getattr(env, "shared_reward", False))

@@ -1,0 +1,281 @@
+"""The parameter server as a process: a Zenoh shell around ``ParameterServerCore`` (the way
+Sample Factory's ``LearnerWorker`` wraps its ``Learner``).
+
+Three kinds of threads, and what each may do:
+
+* Zenoh's threads run the callbacks. They only enqueue: a query goes on ``requests``, a stats
+  sample or a liveliness change on ``events``. A slow update never blocks the network.
+* The one update thread takes each query from ``requests``, decodes and validates it, applies
+  it to the core, replies (``reply`` or ``reply_err``) and drops it. It is the only writer of
+  the parameters, so a push is applied whole or not at all and versions are strictly ordered.
+* The main thread (``serve``) folds statistics and membership into the run log, writes a
+  metrics line every ``log_interval`` and a checkpoint every ``checkpoint_interval`` updates,
+  and watches the step and time limits and the stop request (a signal). Checkpoints are written
+  here, not on the update thread, so updates go on while the disk is busy.
+
+At a limit or on a stop request it refuses further pushes (code ``stopping``), publishes
+``ctl/stop``, gives the workers a moment to leave, then writes the last metrics line and the
+final checkpoint.
+"""
+
+from __future__ import annotations
+
+import queue
+import sys
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import zenoh
+from tqdm import tqdm
+
+from a3c2.keys import RunKeys
+from a3c2.run_log import RunLog
+from a3c2.wire import WireError
+from parameter_server import messages
+from parameter_server.checkpointing import write_checkpoint
+from parameter_server.core import ParameterServerCore
+
+WATCH_PERIOD_S = 0.05
+# After ctl/stop, how long the server waits for the workers' liveliness tokens to go.
+LEAVE_GRACE_S = 3.0
+
+
+class ParameterServerProcess:
+    def __init__(self, core: ParameterServerCore, session: zenoh.Session, run: str, out: Path | None,
+                 counters: dict | None = None, progress: bool = True):
+        cfg = core.cfg
+        counters = counters or {}
+        self.core, self.session, self.keys, self.out = core, session, RunKeys(run), out
+        self.log = RunLog(out, cfg.train.max_steps, cfg.to_dict(), progress,
+                          env_steps=int(counters.get("env_steps", 0)), agent_steps=int(counters.get("agent_steps", 0)),
+                          episodes=int(counters.get("episodes", 0)))
+        self.requests: queue.Queue = queue.Queue()
+        self.events: queue.Queue = queue.Queue()
+        self.stop_requested = threading.Event()
+        self.stop_reason = ""
+        self.stopping = threading.Event()
+        self.params = messages.ParamBytes(core)
+        self.layouts = messages.group_layouts(core.expected)
+        self.limit_bytes = messages.request_limit_bytes(core.expected)
+        self.config_dict = cfg.to_dict()
+        self.alive: frozenset[str] = frozenset()  # replaced whole, so the update thread reads it safely
+        self.applied_by: Counter[str] = Counter()
+        self.stats_rejected: Counter[str] = Counter()
+        self.started = time.monotonic()
+        self._last_log = self.started
+        self._last_ckpt_updates = core.updates_applied
+        self._interval_base = core.counters()
+
+    # --- lifecycle --------------------------------------------------------------------------
+    def request_stop(self, reason: str) -> None:
+        """Safe from a signal handler: the main thread notices within WATCH_PERIOD_S."""
+        if not self.stop_requested.is_set():
+            self.stop_reason = reason
+            self.stop_requested.set()
+
+    def serve(self, ready=None) -> str:
+        """Run until a limit or a stop request; returns the reason it stopped."""
+        declared = self._declare()
+        updater = threading.Thread(target=self._serve_requests, name="ps-update", daemon=True)
+        updater.start()
+        if ready is not None:
+            ready()
+        try:
+            reason = self._watch()
+        except KeyboardInterrupt:
+            reason = "interrupted"
+        try:
+            self._shut_down(reason)
+        finally:
+            self.requests.put(None)
+            updater.join(timeout=10)
+            for entity in declared:
+                entity.undeclare()
+            self.log.close()
+        return reason
+
+    def _declare(self) -> list:
+        k, s = self.keys, self.session
+        return [
+            s.declare_queryable(k.ps_update, lambda q: self.requests.put(("update", q))),
+            s.declare_queryable(k.ps_params, lambda q: self.requests.put(("params", q))),
+            s.declare_queryable(k.ps_status, lambda q: self.requests.put(("status", q))),
+            s.declare_subscriber(k.stats_all, lambda sample: self.events.put(
+                ("stats", str(sample.key_expr), sample.payload.to_bytes()))),
+            s.liveliness().declare_subscriber(k.alive_workers, lambda sample: self.events.put(
+                ("alive", sample.kind, str(sample.key_expr))), history=True),
+            s.liveliness().declare_token(k.alive_ps),
+        ]
+
+    def _watch(self) -> str:
+        train = self.core.cfg.train
+        while True:
+            self._drain_events()
+            if time.monotonic() - self._last_log >= train.log_interval:
+                self._flush()
+            if self.out is not None and self.core.updates_applied - self._last_ckpt_updates >= train.checkpoint_interval:
+                self._checkpoint()
+            reason = self._limit_reached()
+            if reason:
+                return reason
+            self.stop_requested.wait(WATCH_PERIOD_S)
+
+    def _limit_reached(self) -> str:
+        train = self.core.cfg.train
+        if self.stop_requested.is_set():
+            return self.stop_reason
+        if self.log.env_steps >= train.max_steps:
+            return f"reached {train.max_steps} env steps"
+        if train.max_time and time.monotonic() - self.started >= train.max_time:
+            return f"reached {train.max_time:g} s"
+        return ""
+
+    def _shut_down(self, reason: str) -> None:
+        self.stopping.set()
+        self.say(f"stopping: {reason}; telling the workers")
+        self.session.put(self.keys.ctl_stop, messages.stop_message(self.keys.run, reason))
+        deadline = time.monotonic() + LEAVE_GRACE_S
+        while self.alive and time.monotonic() < deadline:
+            time.sleep(WATCH_PERIOD_S)
+            self._drain_events()
+        self._drain_events()
+        self._flush()
+        if self.out is not None:
+            self._checkpoint()
+
+    def say(self, text: str) -> None:
+        tqdm.write(f"server {self.keys.run}: {text}", file=sys.stderr)
+
+    # --- the update thread ------------------------------------------------------------------
+    def _serve_requests(self) -> None:
+        while (item := self.requests.get()) is not None:
+            kind, query = item
+            with query:
+                try:
+                    self._answer(kind, query)
+                except Exception as error:  # a bug must not stop the server: the caller gets a code
+                    self.core.count_rejected("internal")
+                    self.say(f"internal error answering {kind}: {type(error).__name__}: {error}")
+                    self._try_reply_err(query, messages.error_reply(self.keys.run, "internal", str(error), self.core.version))
+
+    def _answer(self, kind: str, query: zenoh.Query) -> None:
+        if kind == "update":
+            self._answer_update(query)
+        elif kind == "params":
+            version, blob = self.params.current()
+            query.reply(self.keys.ps_params, messages.params_reply(
+                self.keys.run, version, blob, self.config_dict, self.stopping.is_set()))
+        else:
+            query.reply(self.keys.ps_status, messages.status_reply(self.keys.run, self.status()))
+
+    def _answer_update(self, query: zenoh.Query) -> None:
+        run = self.keys.run
+        data = query.payload.to_bytes() if query.payload is not None else b""
+        try:
+            worker, push, wants_params = messages.decode_push(data, run, self.limit_bytes, self.layouts)
+        except WireError as error:
+            self.core.count_rejected(error.code)
+            query.reply_err(messages.error_reply(run, error.code, error.message, self.core.version))
+            return
+        if self.stopping.is_set():
+            query.reply_err(messages.error_reply(run, "stopping", "the run is over", self.core.version))
+            return
+        reply = self.core.push(push)
+        if not reply.accepted:  # counted by the core
+            query.reply_err(messages.error_reply(run, reply.error, reply.detail, reply.version))
+            return
+        self.applied_by[worker] += 1
+        blob = self.params.current()[1] if wants_params else None
+        query.reply(self.keys.ps_update, messages.push_reply(run, reply.version, reply.version - 1 - push.base_version, blob))
+
+    @staticmethod
+    def _try_reply_err(query: zenoh.Query, payload: bytes) -> None:
+        try:
+            query.reply_err(payload)
+        except zenoh.ZError:
+            pass  # the query was already answered or the caller is gone
+
+    # --- events on the main thread ----------------------------------------------------------
+    def _drain_events(self) -> None:
+        while True:
+            try:
+                event = self.events.get_nowait()
+            except queue.Empty:
+                return
+            if event[0] == "stats":
+                self._on_stats(event[1], event[2])
+            else:
+                self._on_liveliness(event[1], event[2])
+
+    def _on_stats(self, key: str, data: bytes) -> None:
+        try:
+            report = messages.decode_stats(data, self.keys.run, self.keys.worker_of(key))
+        except (WireError, ValueError) as error:
+            self.stats_rejected[getattr(error, "code", "malformed")] += 1
+            return
+        self.log.add(report)
+
+    def _on_liveliness(self, kind: zenoh.SampleKind, key: str) -> None:
+        try:
+            worker = self.keys.worker_of(key)
+        except ValueError:
+            return
+        if kind == zenoh.SampleKind.PUT and worker not in self.alive:
+            self.alive = self.alive | {worker}
+            self.say(f"worker {worker} joined ({len(self.alive)} alive)")
+        elif kind == zenoh.SampleKind.DELETE and worker in self.alive:
+            self.alive = self.alive - {worker}
+            self.say(f"worker {worker} left ({len(self.alive)} alive)")
+
+    # --- metrics, status, checkpoints -------------------------------------------------------
+    def _flush(self) -> None:
+        now = time.monotonic()
+        counters = self.core.counters()
+        base, dt = self._interval_base, max(now - self._last_log, 1e-9)
+        applied = counters["updates_applied"] - base["updates_applied"]
+        self.log.flush({
+            "version": counters["version"],
+            "updates": counters["updates_applied"],
+            "updates_per_s": applied / dt,
+            "updates_rejected": sum(counters["updates_rejected"].values()),
+            "staleness_mean": (counters["staleness_sum"] - base["staleness_sum"]) / applied if applied else 0.0,
+            "staleness_max": counters["staleness_max"],
+            "workers_alive": len(self.alive),
+        })
+        self._interval_base, self._last_log = counters, now
+
+    def _checkpoint(self) -> None:
+        counters = {"env_steps": self.log.env_steps, "agent_steps": self.log.agent_steps,
+                    "episodes": self.log.episodes, **self.core.bookkeeping()}
+        write_checkpoint(self.out, self.core, counters)
+        self._last_ckpt_updates = self.core.updates_applied
+
+    def status(self) -> dict:
+        counters = self.core.counters()
+        line = self.log.last_line
+        alive = self.alive
+        workers = {w: {"alive": w in alive, "updates_applied": self.applied_by.get(w, 0)}
+                   for w in sorted(alive | set(self.applied_by))}
+        return {
+            "preset": self.core.cfg.preset,
+            "env": self.core.cfg.env.name,
+            "version": counters["version"],
+            "updates_applied": counters["updates_applied"],
+            "updates_rejected": counters["updates_rejected"],
+            "stats_rejected": dict(self.stats_rejected),
+            "staleness_mean": counters["staleness_mean"],
+            "staleness_max": counters["staleness_max"],
+            "workers_alive": len(alive),
+            "workers": workers,
+            "env_steps": self.log.env_steps,
+            "agent_steps": self.log.agent_steps,
+            "episodes": self.log.episodes,
+            "max_steps": self.core.cfg.train.max_steps,
+            "return_mean": messages.finite_or_none(line.get("return_mean", float("nan"))),
+            "env_steps_per_s": messages.finite_or_none(line.get("env_steps_per_s", float("nan"))),
+            "updates_per_s": messages.finite_or_none(line.get("updates_per_s", float("nan"))),
+            "uptime_s": time.monotonic() - self.started,
+            "stopping": self.stopping.is_set(),
+        }

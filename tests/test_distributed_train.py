@@ -1,0 +1,65 @@
+"""``a3c2 train`` as one server and N worker processes: Ctrl-C stops them all cleanly and leaves
+a checkpoint; ``--in-process`` keeps the threaded trainer."""
+
+import json
+import os
+import signal
+from pathlib import Path
+
+from a3c2.checkpoint import load_checkpoint
+from tests.distributed_fixtures import SMALL, processes, wait_for  # noqa: F401 (fixture)
+
+TIMEOUT_S = 120  # generous: the 2 cores are shared, and importing torch under load is slow
+
+
+def children_of(pid: int) -> set[int]:
+    found = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found |= {int(c) for c in (task / "children").read_text().split()}
+    return found
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # A zombie has exited: only its parent's wait is missing.
+    return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+
+
+def test_ctrl_c_stops_server_and_workers_and_leaves_a_checkpoint(processes, tmp_path):
+    out = tmp_path / "run"
+    # Its own process group, as a shell gives a foreground job: Ctrl-C is SIGINT to the group.
+    train = processes.start("train", "train", *SMALL, "--workers", "2", "--max-steps", "1000000000",
+                            "--out", str(out), "--no-progress", start_new_session=True)
+    metrics = out / "metrics.jsonl"
+
+    def both_workers_trained():
+        lines = metrics.read_text().splitlines() if metrics.exists() else []
+        return lines and json.loads(lines[-1]).get("updates", 0) >= 10 and "w1 joined" in train.stderr()
+
+    wait_for(both_workers_trained, TIMEOUT_S, "the workers to train")
+    children = children_of(train.pid)
+    try:
+        assert len(children) == 3  # one server, two workers
+        os.killpg(train.pid, signal.SIGINT)
+        assert train.wait(TIMEOUT_S) == 0, train.stderr()[-3000:]
+        assert "interrupted" in train.stderr() and "done:" in train.stdout()
+        wait_for(lambda: not any(pid_alive(c) for c in children), 10, "no child left running")
+    finally:  # should the test fail, train's own children go too
+        for pid in children:
+            if pid_alive(pid):
+                os.kill(pid, signal.SIGKILL)
+    tensors, meta = load_checkpoint(out / "checkpoint")
+    assert meta["version"] >= 10 and any(k.startswith("adam/") for k in tensors)
+    assert train.stderr().count("stopped (told to stop)") == 2  # by ctl/stop, not by the signal
+
+
+def test_in_process_trainer_is_kept(processes, tmp_path):
+    out = tmp_path / "run"
+    train = processes.start("train", "train", *SMALL, "--workers", "2", "--max-steps", "2000", "--in-process",
+                            "--out", str(out), "--no-progress")
+    assert train.wait(TIMEOUT_S) == 0, train.stderr()
+    assert "server" not in train.stderr()  # no server process was started
+    assert load_checkpoint(out / "checkpoint")[1]["counters"]["env_steps"] >= 2000

@@ -1,0 +1,102 @@
+"""A worker as a process: Zenoh session, liveliness token, stop subscription, and the worker loop
+over ``ZenohParameterService``.
+
+The worker needs no preset of its own: the run's config comes with the parameters from
+``ps/params``; only B (``--envs-per-worker``) and the seed are the worker's to choose. It stops,
+exiting 0, on a ``ctl/stop`` publication of its run, on a ``stopping`` reply, or on SIGTERM /
+SIGINT (then without waiting for the server).
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import zlib
+from typing import Callable
+
+import zenoh
+
+from a3c2 import wire
+from a3c2.config import Config
+from a3c2.keys import RunKeys
+from a3c2.transport import TransportError, open_session
+from worker.loop import WorkerLoop
+from worker.zenoh_service import ServerWait, StopRequested, ZenohParameterService
+
+CONNECT_TIMEOUT_S = 2.0
+# transport.explain_open_failure's words for a listener that refused our handshake (credentials,
+# TLS): that is the user's to fix, not something to wait out.
+_REFUSED = "refused the Zenoh session"
+
+
+def say_on_stderr(worker_id: str) -> Callable[[str], None]:
+    return lambda text: print(f"worker {worker_id}: {text}", file=sys.stderr, flush=True)
+
+
+def open_worker_session(connect: list[str], config_file: str | None, stop: threading.Event,
+                        say: Callable[[str], None]) -> zenoh.Session:
+    """A session connected to ``connect`` (or the config file's endpoints), waiting with backoff
+    while nobody listens there; refused credentials and bad settings raise TransportError."""
+    timeout = CONNECT_TIMEOUT_S if connect or config_file else None
+    waiting = ServerWait(say, stop)
+    while True:
+        try:
+            session = open_session(connect, (), config_file, connect_timeout_s=timeout)
+        except TransportError as error:
+            message = str(error)
+            if not message.startswith("cannot connect") or _REFUSED in message:
+                raise
+            waiting.wait(message)
+            if stop.is_set():
+                raise StopRequested("stopped while waiting to connect") from None
+            continue
+        waiting.answered()
+        return session
+
+
+def worker_seed(base_seed: int, worker_id: str) -> int:
+    """A seed of its own for a worker started without --seed (base + a number from its id)."""
+    return base_seed + 1000 * (1 + zlib.crc32(worker_id.encode()) % 100_000)
+
+
+def run_worker(session: zenoh.Session, run: str, worker_id: str, stop: threading.Event,
+               envs_per_worker: int | None = None, seed: int | None = None) -> str:
+    """Train until told to stop; returns why it stopped."""
+    keys = RunKeys(run)
+    say = say_on_stderr(worker_id)
+    token = session.liveliness().declare_token(keys.alive_worker(worker_id))
+    stop_sub = session.declare_subscriber(keys.ctl_stop, lambda sample: _on_stop(sample, run, stop))
+    service = ZenohParameterService(session, run, worker_id, stop, say)
+    loop = None
+    try:
+        cfg = worker_config(service.config(), envs_per_worker)
+        loop = WorkerLoop(cfg, service, worker_id, worker_seed(cfg.train.seed, worker_id) if seed is None else seed,
+                          cfg.train.envs_per_worker)
+        loop.stop_event = stop
+        loop.run()
+        return "told to stop"
+    except StopRequested as stopped:
+        return str(stopped)
+    finally:
+        if loop is not None:
+            loop.close()
+        service.close()
+        stop_sub.undeclare()
+        token.undeclare()
+
+
+def worker_config(config: dict, envs_per_worker: int | None) -> Config:
+    cfg = Config.from_dict(config)
+    if envs_per_worker is not None:
+        cfg.train.envs_per_worker = envs_per_worker
+    return cfg.check()
+
+
+def _on_stop(sample: zenoh.Sample, run: str, stop: threading.Event) -> None:
+    # Only a well-formed stop of this run counts: a stray publication must not end training.
+    try:
+        wire.decode_message(sample.payload.to_bytes(), "stop", run, 1 << 16)
+    except wire.WireError:
+        return
+    stop.set()
+

@@ -80,7 +80,7 @@ class RolloutCollector:
 
     @torch.no_grad()
     def collect(self, t_max: int) -> Rollout:
-        vec, team, channel = self.vec, self.team, self.channel
+        vec, team = self.vec, self.team
         b, j, d = self.obs.shape
         obs_buf = np.zeros((t_max + 1, b, j, d), np.float32)
         critic_buf = np.zeros((t_max + 1, b, j, self._critic_input(self.obs).shape[-1]), np.float32)

@@ -205,7 +205,7 @@ class TrafficCore(BatchedCore):
 
     # --- dynamics -----------------------------------------------------------------------
     def step(self, actions):
-        b, j, r = self.num_envs, self.num_agents, self.road_size
+        j, r = self.num_agents, self.road_size
         rows = self._b
         driving = self.status == DRIVING
         waiting = self.status == WAITING

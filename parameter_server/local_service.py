@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import sys
 import threading
+from collections import Counter
 
 from a3c2.service import GradientPush, PushReply, Snapshot, WorkerReport
 from parameter_server.core import ParameterServerCore
@@ -13,6 +15,7 @@ class InProcessService:
         self.core = core
         self.on_report = on_report
         self.stopping = threading.Event()
+        self.refused: Counter[str] = Counter()
 
     def config(self) -> dict:
         return self.core.cfg.to_dict()
@@ -23,7 +26,15 @@ class InProcessService:
     def push(self, push: GradientPush) -> PushReply:
         reply = self.core.push(push)
         reply.stop = self.stopping.is_set()
+        if not reply.accepted:
+            self._say_once(reply.error, reply.detail)
         return reply
+
+    def _say_once(self, code: str, detail: str) -> None:
+        # A refused push is a symptom (NaN gradients, a shape bug): say it once per code, not per push.
+        self.refused[code] += 1
+        if self.refused[code] == 1:
+            print(f"warning: push refused ({code}: {detail})", file=sys.stderr, flush=True)
 
     def report(self, report: WorkerReport) -> None:
         self.on_report(report)

@@ -1,6 +1,5 @@
 """Rollouts in vectorized envs: auto-reset, episode boundaries and the one-step message overlap."""
 
-import numpy as np
 import torch
 
 import envs

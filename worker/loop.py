@@ -7,7 +7,6 @@ loop runs on a thread beside the server core or in its own process over Zenoh.
 from __future__ import annotations
 
 import threading
-import time
 
 import torch
 
@@ -64,7 +63,6 @@ def run_worker_thread(loop: WorkerLoop, errors: list) -> threading.Thread:
             loop.run()
         except Exception as e:  # surfaced by the trainer, which stops the others
             errors.append(e)
-            time.sleep(0)
 
     th = threading.Thread(target=target, name=f"worker-{loop.worker_id}", daemon=True)
     th.start()

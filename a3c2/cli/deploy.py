@@ -80,7 +80,7 @@ def _zenoh_options(listen_help: str):
                           help="a Zenoh config file (mode, routers, TLS, user/password); flags apply on top")(fn)
         fn = click.option("--listen", multiple=True, metavar="ENDPOINT", help=listen_help)(fn)
         fn = click.option("--connect", multiple=True, metavar="ENDPOINT",
-                          help="a Zenoh endpoint to connect to, e.g. tcp/10.0.0.5:7447 (repeatable)")(fn)
+                          help="a Zenoh endpoint to connect to, e.g. tcp/HOST:7447 (repeatable)")(fn)
         return click.option("--run", default=DEFAULT_RUN, show_default=True,
                             help="run name: every key lives under a3c2/<run>/")(fn)
     return decorate

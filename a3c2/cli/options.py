@@ -6,7 +6,7 @@ import json
 
 import click
 
-from a3c2.config import Config, ConfigError, config_from_preset
+from a3c2.config import Config, ConfigError, config_from_preset, set_field
 
 # flag -> (config field, click type, help)
 TRAINING_FLAGS = [
@@ -58,12 +58,15 @@ def training_options(fn):
 
 def config_from_options(preset: str, env_args, options: dict) -> Config:
     """The checked config: preset, then every flag that was given."""
-    overrides = {}
-    for flag, field, *_ in TRAINING_FLAGS + [(f, fl, None, h) for f, fl, h in BOOLEAN_FLAGS]:
+    return apply_options(config_from_preset(preset), env_args, options)
+
+
+def apply_options(cfg: Config, env_args, options: dict) -> Config:
+    """``cfg`` with every flag that was given (and each --env-arg) on top, checked."""
+    for flag, field, *_ in TRAINING_FLAGS + BOOLEAN_FLAGS:
         value = options.get(_param_name(flag))
         if value is not None:
-            overrides[field] = value
-    cfg = config_from_preset(preset, overrides)
+            set_field(cfg, field, value)
     for item in env_args:
         key, sep, raw = item.partition("=")
         if not sep or not key:

@@ -9,7 +9,6 @@ env-step and episode counters.
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import tempfile
@@ -20,8 +19,8 @@ import torch
 
 from a3c2.checkpoint import CheckpointError, load_checkpoint
 from a3c2.cli.errors import UserError
-from a3c2.cli.options import BOOLEAN_FLAGS, TRAINING_FLAGS, _param_name, config_from_options, training_options
-from a3c2.config import Config, ConfigError, set_field
+from a3c2.cli.options import apply_options, config_from_options, training_options
+from a3c2.config import Config, ConfigError
 from a3c2.keys import validate_name
 from a3c2.team_builder import EnvShape
 from a3c2.trained_team import CHECKPOINT_DIR, CONFIG_FILE
@@ -42,7 +41,7 @@ def zenoh_options(listen: bool):
         fn = click.option("--zenoh-config", type=click.Path(dir_okay=False), default=None,
                           help="a Zenoh config file (mode, routers, TLS, user/password); flags apply on top")(fn)
         fn = click.option("--connect", multiple=True, metavar="ENDPOINT",
-                          help="a Zenoh endpoint to connect to, e.g. tcp/10.0.0.5:7447 (repeatable)")(fn)
+                          help="a Zenoh endpoint to connect to, e.g. tcp/HOST:7447 (repeatable)")(fn)
         if listen:
             fn = click.option("--listen", multiple=True, metavar="ENDPOINT",
                               help="a Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")(fn)
@@ -130,21 +129,7 @@ def resumed_config(saved: dict, preset: str, env_args, options: dict) -> Config:
     cfg = Config.from_dict(saved)
     if cfg.preset != preset:
         raise ConfigError(f"--resume: the run was trained with preset {cfg.preset!r}, not {preset!r}")
-    for flag, field, *_ in TRAINING_FLAGS:
-        if options.get(_param_name(flag)) is not None:
-            set_field(cfg, field, options[_param_name(flag)])
-    for flag, field, _ in BOOLEAN_FLAGS:
-        if options.get(_param_name(flag)) is not None:
-            set_field(cfg, field, options[_param_name(flag)])
-    for item in env_args:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--env-arg needs KEY=VALUE, got {item!r}")
-        try:
-            cfg.env.kwargs[key] = json.loads(raw)
-        except json.JSONDecodeError:
-            cfg.env.kwargs[key] = raw
-    return cfg.check()
+    return apply_options(cfg, env_args, options)
 
 
 def write_run_config(out: Path, cfg: Config, fresh: bool) -> None:

@@ -91,6 +91,10 @@ class TrainConfig:
     """updates between checkpoints"""
     max_staleness: int = 1000
     """pushes computed on parameters older than this many versions are refused"""
+    overlap_push: bool = True
+    """worker processes send each push while the next rollout runs (hides the round trip, one
+    more version of staleness); the in-process trainer never does: there the server core would
+    compete with the rollout for the interpreter lock"""
 
 
 @dataclass

@@ -53,7 +53,9 @@ def test_ctrl_c_stops_server_and_workers_and_leaves_a_checkpoint(processes, tmp_
                 os.kill(pid, signal.SIGKILL)
     tensors, meta = load_checkpoint(out / "checkpoint")
     assert meta["version"] >= 10 and any(k.startswith("adam/") for k in tensors)
-    assert train.stderr().count("stopped (told to stop)") == 2  # by ctl/stop, not by the signal
+    # By ctl/stop (or the server's "stopping" reply to a push in flight), not by the signal.
+    err = train.stderr()
+    assert err.count("stopped (told to stop)") + err.count("stopped (the run is over)") == 2, err[-3000:]
 
 
 def test_in_process_trainer_is_kept(processes, tmp_path):

@@ -7,6 +7,7 @@ loop runs on a thread beside the server core or in its own process over Zenoh.
 from __future__ import annotations
 
 import threading
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import torch
 
@@ -14,13 +15,13 @@ import envs
 from a3c2.config import Config
 from a3c2.gradients import rollout_gradients
 from a3c2.rollout import RolloutCollector
-from a3c2.service import GradientPush, ParameterService, WorkerReport
+from a3c2.service import GradientPush, ParameterService, PushReply, WorkerReport
 from a3c2.team_builder import EnvShape, build_channel, build_team
 
 
 class WorkerLoop:
     def __init__(self, cfg: Config, service: ParameterService, worker_id: str, seed: int,
-                 num_envs: int | None = None):
+                 num_envs: int | None = None, overlap_push: bool | None = None):
         self.cfg, self.service, self.worker_id = cfg, service, worker_id
         b = num_envs or cfg.train.envs_per_worker
         self.vec = envs.make_vec(cfg.env.name, b, seed=seed, **cfg.env.kwargs)
@@ -33,27 +34,50 @@ class WorkerLoop:
         self.collector = RolloutCollector(cfg, self.team, self.vec, seed)
         self.push_id = 0
         self.stop_event = threading.Event()
+        overlap = cfg.train.overlap_push if overlap_push is None else overlap_push
+        self._pusher = ThreadPoolExecutor(1, thread_name_prefix=f"push-{worker_id}") if overlap else None
+        self._pending: Future | None = None
 
     def run_once(self) -> bool:
         """One rollout, one push; False once the server says the run is over."""
         ro = self.collector.collect(self.cfg.train.t_max)
         grads, losses = rollout_gradients(self.team, self.channel, ro, self.cfg.train)
         self.push_id += 1
-        reply = self.service.push(GradientPush(self.worker_id, self.push_id, self.version, grads))
-        if reply.params is not None:
-            self.team.load_param_arrays(reply.params)
-            self.version = reply.version
+        push = GradientPush(self.worker_id, self.push_id, self.version, grads)
+        if self._pusher is None:
+            stop = self._take(self.service.push(push))
+        else:
+            # The previous push's reply has long arrived (a rollout takes far longer than a round
+            # trip); this push travels while the next rollout runs, with the parameters of that
+            # reply: one version more staleness, no waiting on the network.
+            stop = self._take(self._pending.result()) if self._pending is not None else False
+            self._pending = self._pusher.submit(self.service.push, push)
         self.service.report(WorkerReport(
             self.worker_id, ro.env_steps, ro.agent_steps, ro.episodes, losses,
             ro.messages_attempted, ro.messages_lost))
-        return not reply.stop
+        return not stop
+
+    def _take(self, reply: PushReply) -> bool:
+        if reply.params is not None:
+            self.team.load_param_arrays(reply.params)
+            self.version = reply.version
+        return reply.stop
 
     def run(self) -> None:
         torch.set_num_threads(1)
         while not self.stop_event.is_set() and self.run_once():
             pass
+        self.finish_pending()
+
+    def finish_pending(self) -> None:
+        """Wait for the push still in flight, so the last gradient is applied or refused."""
+        if self._pending is not None:
+            self._take(self._pending.result())
+            self._pending = None
 
     def close(self) -> None:
+        if self._pusher is not None:
+            self._pusher.shutdown(wait=True)
         self.vec.close()
 
 

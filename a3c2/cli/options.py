@@ -37,6 +37,7 @@ BOOLEAN_FLAGS = [
     ("--per-receiver/--one-message", "channel.per_receiver", "a distinct message per receiver"),
     ("--centralized-critic/--local-critic", "model.centralized_critic", "critic on the global state"),
     ("--actor-gru/--no-actor-gru", "model.actor_gru", "a GRU layer in the actor"),
+    ("--overlap-push/--no-overlap-push", "train.overlap_push", "push while the next rollout runs"),
 ]
 
 

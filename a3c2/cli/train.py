@@ -54,7 +54,8 @@ def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line
     core = ParameterServerCore(cfg, EnvShape.probe(cfg))
     log = RunLog(out, cfg.train.max_steps, cfg.to_dict(), progress, on_line=on_line)
     service = InProcessService(core, log.add)
-    loops = [WorkerLoop(cfg, service, f"w{i}", worker_seed(cfg, i)) for i in range(cfg.train.workers)]
+    loops = [WorkerLoop(cfg, service, f"w{i}", worker_seed(cfg, i), overlap_push=False)
+             for i in range(cfg.train.workers)]
     errors: list[Exception] = []
     threads = [run_worker_thread(loop, errors) for loop in loops]
     start = last_log = time.monotonic()

@@ -31,8 +31,11 @@ def pid_alive(pid: int) -> bool:
 def test_ctrl_c_stops_server_and_workers_and_leaves_a_checkpoint(processes, tmp_path):
     out = tmp_path / "run"
     # Its own process group, as a shell gives a foreground job: Ctrl-C is SIGINT to the group.
+    # SIGINT back to its default first: a test run started in the background of a script inherits
+    # it ignored, and a Python started with SIGINT ignored keeps ignoring it (no Ctrl-C to test).
     train = processes.start("train", "train", *SMALL, "--workers", "2", "--max-steps", "1000000000",
-                            "--out", str(out), "--no-progress", start_new_session=True)
+                            "--out", str(out), "--no-progress", start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     metrics = out / "metrics.jsonl"
 
     def both_workers_trained():

@@ -50,6 +50,7 @@ _HOST_PORT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
 _PROBED_PROTOCOLS = ("tcp", "tls")  # both are TCP underneath
 ZENOH_TIMEOUT_PAYLOAD = b"Timeout"
 _RETRY_FIRST_MS = 100  # with a connect timeout, try again soon: the server may be starting
+REFUSED_PHRASE = "refused the Zenoh session"
 
 
 class TransportError(Exception):
@@ -170,13 +171,28 @@ def open_session(
     *,
     connect_timeout_s: float | None = None,
 ) -> zenoh.Session:
-    """An open session (close it, or use ``with``), or a TransportError saying why not."""
+    """An open session (close it, or use ``with``), or a TransportError saying why not.
+
+    A probe that finds a listener after Zenoh failed to connect may only have met a server that
+    came up after Zenoh's last try (a worker waiting for its server hits that window). So a
+    refusal counts only when a second open, started with the listener already up, fails too."""
     init_logging()
-    config = session_config(connect, listen, config_file, mode, connect_timeout_s=connect_timeout_s)
-    try:
-        return zenoh.open(config)
-    except zenoh.ZError as error:
-        raise TransportError(explain_open_failure(error, _connect_endpoints(config))) from None
+    for attempt in (1, 2):
+        # A fresh config each time: zenoh.open takes its config over.
+        config = session_config(connect, listen, config_file, mode, connect_timeout_s=connect_timeout_s)
+        try:
+            return zenoh.open(config)
+        except zenoh.ZError as error:
+            explanation = explain_open_failure(error, _connect_endpoints(config))
+        if attempt == 2 or not is_refusal(explanation):
+            raise TransportError(explanation)
+    raise AssertionError("unreachable")
+
+
+def is_refusal(explanation: str) -> bool:
+    """Whether an open failure's explanation says a listener refused the session (credentials,
+    TLS): a user's mistake to report, not an absent server to wait for."""
+    return REFUSED_PHRASE in explanation
 
 
 def _connect_endpoints(config: zenoh.Config) -> list[str]:
@@ -208,10 +224,7 @@ def probe_endpoint(endpoint: str, timeout_s: float = 0.5) -> str:
         return f"nobody is listening at {endpoint}"
     except OSError as error:
         return f"{endpoint} is unreachable ({error.strerror or type(error).__name__})"
-    return (
-        f"{endpoint} is listening but refused the Zenoh session "
-        "(wrong or missing user/password, TLS settings, or an incompatible Zenoh)"
-    )
+    return f"{endpoint} is listening but {REFUSED_PHRASE} (wrong or missing user/password, TLS settings, or an incompatible Zenoh)"
 
 
 def free_tcp_port(host: str = "127.0.0.1") -> int:

@@ -98,6 +98,13 @@ class Processes:
                 proc.popen.send_signal(signal.SIGKILL)
             proc.popen.wait(timeout=30)
 
+    def show_logs(self, tail_chars: int = 4000) -> None:
+        """Each process's output tail; pytest shows it only when the test failed."""
+        for proc in self.started:
+            for stream, text in (("stdout", proc.stdout()), ("stderr", proc.stderr())):
+                if text.strip():
+                    print(f"----- {proc.name} (pid {proc.pid}, exit {proc.popen.returncode}) {stream}\n{text[-tail_chars:]}")
+
 
 @pytest.fixture
 def processes(tmp_path):
@@ -106,6 +113,7 @@ def processes(tmp_path):
         yield procs
     finally:
         procs.kill_all()
+        procs.show_logs()
 
 
 def wait_for(predicate, timeout: float, what: str, period: float = 0.1):

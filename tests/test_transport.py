@@ -276,3 +276,28 @@ def test_refused_credentials_are_told_apart_from_nobody_listening(tmp_path):
             with pytest.raises(TransportError) as info:
                 transport.open_session(connect=[endpoint], config_file=auth_file(name, **creds), mode="client")
             assert "refused the Zenoh session" in str(info.value) and "user/password" in str(info.value)
+
+
+def test_a_server_that_comes_up_just_after_a_failed_connect_is_not_taken_for_a_refusal(monkeypatch):
+    # The race a worker waiting for its server meets: Zenoh gives up on the endpoint, the server
+    # starts listening, and only then does open_session's probe look. The probe finds a listener,
+    # but nothing refused anything: open_session must try again and connect.
+    endpoint = transport.loopback_endpoint(transport.free_tcp_port())
+    real_open, late_server, calls = zenoh.open, [], []
+
+    def open_then_start_the_server(config):
+        calls.append(config)
+        try:
+            return real_open(config)
+        finally:
+            if not late_server:
+                late_server.append(real_open(transport.session_config(listen=[endpoint])))
+
+    monkeypatch.setattr(transport.zenoh, "open", open_then_start_the_server)
+    try:
+        with transport.open_session(connect=[endpoint], mode="client") as session:
+            assert len(calls) == 2  # the failed try, then one more with the server up
+            assert session.info.peers_zid()
+    finally:
+        for server_session in late_server:
+            server_session.close()

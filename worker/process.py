@@ -19,14 +19,11 @@ import zenoh
 from a3c2 import wire
 from a3c2.config import Config
 from a3c2.keys import RunKeys
-from a3c2.transport import TransportError, open_session
+from a3c2.transport import TransportError, is_refusal, open_session
 from worker.loop import WorkerLoop
 from worker.zenoh_service import ServerWait, StopRequested, ZenohParameterService
 
 CONNECT_TIMEOUT_S = 2.0
-# transport.explain_open_failure's words for a listener that refused our handshake (credentials,
-# TLS): that is the user's to fix, not something to wait out.
-_REFUSED = "refused the Zenoh session"
 
 
 def say_on_stderr(worker_id: str) -> Callable[[str], None]:
@@ -44,7 +41,8 @@ def open_worker_session(connect: list[str], config_file: str | None, stop: threa
             session = open_session(connect, (), config_file, connect_timeout_s=timeout)
         except TransportError as error:
             message = str(error)
-            if not message.startswith("cannot connect") or _REFUSED in message:
+            # A refused handshake (credentials, TLS) is the user's to fix, not to wait out.
+            if not message.startswith("cannot connect") or is_refusal(message):
                 raise
             waiting.wait(message)
             if stop.is_set():

@@ -58,7 +58,7 @@ class AgentNode:
         self.team = core.team
         self.name = self.team.agents[core.agent]
         self.keys = RunKeys(options.run)
-        self.inbox = Inbox(self.name, options.run)
+        self.inbox: Inbox[Observation] = Inbox(self.name, options.run, self._observation)
         self._decoded: dict[int, tuple[Arrival, Message | None]] = {}  # id(arrival) -> decoded
 
     def run(self) -> Report:
@@ -108,9 +108,7 @@ class AgentNode:
             item = self.inbox.next_observation(POLL_S)
             if item is None:
                 continue
-            o = self._observation(item[0])
-            if o is None:
-                continue
+            o = item[0]
             if o.ended:
                 self.core.end_part()
                 continue
@@ -120,9 +118,10 @@ class AgentNode:
                 msg_pub.put(encode_msg(self.opts.run, self.team, Message(self.core.agent, o.episode, o.step, message, now)))
             act_pub.put(encode_action(self.opts.run, self.team, Action(self.core.agent, o.episode, o.step, action, now)))
 
-    def _observation(self, arrival: Arrival) -> Observation | None:
+    def _observation(self, payload: bytes) -> Observation | None:
+        """Called on Zenoh's thread by the inbox; that thread is the counter's only writer."""
         try:
-            return decode_observation(arrival.payload, self.opts.run, self.team, self.core.agent)
+            return decode_observation(payload, self.opts.run, self.team, self.core.agent)
         except WireError:
             self.core.counters.malformed_obs += 1
             return None

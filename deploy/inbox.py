@@ -15,8 +15,11 @@ and nothing older.
 This is written out rather than using RingChannel itself because the main loop must wait with a
 timeout (to notice a stop or a vanished world, and to give a late message a bounded wait) and
 ``Handler.recv()`` has none; polling ``try_recv`` in 40 node processes on a few cores would burn
-the CPU the nodes need. The callbacks only copy bytes and notify (they run on Zenoh's threads).
-When an observation arrives its callback freezes the message slots as they are at that instant.
+the CPU the nodes need. The callbacks copy bytes and notify (they run on Zenoh's threads); the
+observation callback also decodes what it got (a few microseconds for one small array), so a
+malformed sample on the observation key is counted there and dropped: it can never take the
+slot of a valid observation the main loop has not read yet. When an observation arrives its
+callback freezes the message slots as they are at that instant.
 """
 
 from __future__ import annotations
@@ -24,12 +27,14 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass
+from typing import Callable, Generic, TypeVar
 
 import zenoh
 
 from deploy.messages import is_stop
 
 MESSAGE_SLOTS = 2
+Obs = TypeVar("Obs")
 
 
 @dataclass(frozen=True)
@@ -38,15 +43,18 @@ class Arrival:
     arrival_ns: int
 
 
-class Inbox:
-    def __init__(self, me: str, run: str):
-        self.me, self.run = me, run
+class Inbox(Generic[Obs]):
+    """``read_observation`` turns a payload into an observation, or None for a malformed one
+    (it does its own counting)."""
+
+    def __init__(self, me: str, run: str, read_observation: Callable[[bytes], Obs | None]):
+        self.me, self.run, self._read_observation = me, run, read_observation
         # One lock, two conditions: a teammate's message must not wake a main loop that waits
         # for its observation (with 40 nodes that is ~40 needless wake-ups per message).
         lock = threading.Lock()
         self._cond = threading.Condition(lock)  # observation, stop, world
         self._news = threading.Condition(lock)  # messages
-        self._obs: tuple[Arrival, dict[str, tuple[Arrival, ...]]] | None = None
+        self._obs: tuple[Obs, dict[str, tuple[Arrival, ...]]] | None = None
         self._msgs: dict[str, tuple[Arrival, ...]] = {}  # sender -> newest first
         self.stopped = False
         self.world_seen = False
@@ -54,9 +62,11 @@ class Inbox:
 
     # --- Zenoh callbacks ----------------------------------------------------------------------
     def on_observation(self, sample) -> None:
-        arrival = Arrival(sample.payload.to_bytes(), time.time_ns())
+        observation = self._read_observation(sample.payload.to_bytes())
+        if observation is None:
+            return
         with self._cond:
-            self._obs = (arrival, dict(self._msgs))
+            self._obs = (observation, dict(self._msgs))
             self._cond.notify_all()
 
     def on_message(self, sample) -> None:
@@ -94,7 +104,7 @@ class Inbox:
     def done(self) -> bool:
         return self.stopped or self.world_lost
 
-    def next_observation(self, timeout: float) -> tuple[Arrival, dict[str, tuple[Arrival, ...]]] | None:
+    def next_observation(self, timeout: float) -> tuple[Obs, dict[str, tuple[Arrival, ...]]] | None:
         """The newest observation with the message slots frozen at its arrival, or None after
         ``timeout`` seconds or once the node must stop."""
         with self._cond:

@@ -177,16 +177,23 @@ def open_session(
     came up after Zenoh's last try (a worker waiting for its server hits that window). So a
     refusal counts only when a second open, started with the listener already up, fails too."""
     init_logging()
-    for attempt in (1, 2):
-        # A fresh config each time: zenoh.open takes its config over.
-        config = session_config(connect, listen, config_file, mode, connect_timeout_s=connect_timeout_s)
-        try:
-            return zenoh.open(config)
-        except zenoh.ZError as error:
-            explanation = explain_open_failure(error, _connect_endpoints(config))
-        if attempt == 2 or not is_refusal(explanation):
-            raise TransportError(explanation)
-    raise AssertionError("unreachable")
+    connect, listen = list(connect), list(listen)  # read twice when the first try is retried
+    opened = _open_once(connect, listen, config_file, mode, connect_timeout_s)
+    if isinstance(opened, str) and is_refusal(opened):
+        opened = _open_once(connect, listen, config_file, mode, connect_timeout_s)
+    if isinstance(opened, str):
+        raise TransportError(opened)
+    return opened
+
+
+def _open_once(connect, listen, config_file, mode, connect_timeout_s) -> zenoh.Session | str:
+    """A session, or the one-line explanation of why it did not open."""
+    # A fresh config each try: zenoh.open takes its config over.
+    config = session_config(connect, listen, config_file, mode, connect_timeout_s=connect_timeout_s)
+    try:
+        return zenoh.open(config)
+    except zenoh.ZError as error:
+        return explain_open_failure(error, _connect_endpoints(config))
 
 
 def is_refusal(explanation: str) -> bool:

@@ -173,18 +173,34 @@ _PRESET_FIELDS = {
     "comm_channels": ("model", "comm_channels"), "size_x": ("model", "size_x"),
     "topology": ("channel", "topology"), "receive": ("channel", "receive"),
     "t_max": ("train", "t_max"), "envs_per_worker": ("train", "envs_per_worker"),
+    "max_steps": ("train", "max_steps"), "max_time": ("train", "max_time"),
+    "entropy_beta": ("train", "entropy_beta"),
 }
+# Keys that describe a preset and configure nothing: Table 1's team size (the environment's own
+# size decides), the paper's values (applied only with ``paper=True``) and the measured result.
+_PRESET_NOTES = ("agents", "paper", "expected")
 
 
-def config_from_preset(name: str, overrides: dict | None = None) -> Config:
-    """The preset's config with ``overrides`` ({"train.lr": 1e-3, ...}) applied; not yet checked."""
+def preset_row(name: str) -> dict:
+    """The preset's row as written in presets.toml (notes included)."""
     presets = load_presets()
     if name not in presets:
         raise ConfigError(f"unknown preset {name!r}; known: {', '.join(presets)}")
-    row = dict(presets[name])
+    return dict(presets[name])
+
+
+def config_from_preset(name: str, overrides: dict | None = None, paper: bool = False) -> Config:
+    """The preset's config with ``overrides`` ({"train.lr": 1e-3, ...}) applied; not yet checked.
+
+    ``paper=True`` replaces the trainer's values by Table 1's (the row's ``paper`` table).
+    """
+    row = preset_row(name)
     cfg = Config(preset=name, env=EnvConfig(name=row.pop("env"), kwargs=dict(row.pop("env_kwargs", {}))))
-    row.pop("agents", None)  # documentation of Table 1; the environment's own size decides
+    if paper:
+        row.update(row.get("paper", {}))
     for key, value in row.items():
+        if key in _PRESET_NOTES:
+            continue
         section, attr = _PRESET_FIELDS[key]
         setattr(getattr(cfg, section), attr, value)
     for dotted, value in (overrides or {}).items():

@@ -21,6 +21,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from envs.action_check import check_actions
+from envs.space_seeding import seed_agent_spaces
 
 
 @dataclass(frozen=True)
@@ -117,6 +118,8 @@ class CoreParallelEnv(ParallelEnv):
 
     def reset(self, seed=None, options=None):
         self.core.reset_copies(np.array([0]), None if seed is None else [seed])
+        if seed is not None:
+            seed_agent_spaces(self, seed)
         self._over = False
         self.agents = self._live_agents()
         return self._observations(), {a: {} for a in self.agents}

@@ -19,6 +19,8 @@ On top of that the adapter adds what A3C2 needs:
 - ``state()``: mpe2's definition (every mpe2 agent's observation, concatenated, hidden agents
   included) applied to the adapter's observations, so comm entries are absent when silenced.
   It works before the first ``reset`` (mpe2 builds a world in its constructor).
+- **One episode-end rule on every mpe2 version**: with ``terminate_on_success``, a success on
+  the final cycle is a termination (mpe2 1.2's rule; 1.1 reported a truncation).
 - ``episode_metrics()``: per-environment metrics of the current episode (the one just finished
   when called after the last step and before ``reset``), also put in every agent's final info.
 """
@@ -30,6 +32,8 @@ from typing import Callable
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
+
+from envs.space_seeding import seed_agent_spaces
 
 HiddenPolicy = Callable[[np.ndarray], int]
 
@@ -101,6 +105,8 @@ class MPEAdapter(ParallelEnv):
 
     def reset(self, seed=None, options=None):
         self.raw.reset(seed=seed)
+        if seed is not None:
+            seed_agent_spaces(self, seed)
         self.agents = self.possible_agents[:]
         self._start_episode()
         return {a: self._observe(a) for a in self.agents}, {a: {} for a in self.agents}
@@ -120,6 +126,11 @@ class MPEAdapter(ParallelEnv):
         rewards = {a: float(raw.rewards[a]) for a in acted}
         terminations = {a: bool(raw.terminations[a]) for a in acted}
         truncations = {a: bool(raw.truncations[a]) for a in acted}
+        if any(truncations.values()) and raw.scenario.is_terminal(raw.world):
+            # A success on the final cycle: mpe2 < 1.2 called it a truncation, 1.2 (the _v4
+            # scenarios) a termination. The adapters say termination on every version.
+            terminations = {a: True for a in acted}
+            truncations = {a: False for a in acted}
         infos = {a: {} for a in acted}
         if any(terminations.values()) or any(truncations.values()):
             metrics = self.episode_metrics()

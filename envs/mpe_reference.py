@@ -22,7 +22,8 @@ communication.
 
 from __future__ import annotations
 
-from mpe2 import simple_reference_v3
+# The scenario's own module: its path has no version suffix, which mpe2 bumps (v3 -> v4 in 1.2.0).
+from mpe2.simple_reference.simple_reference import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter, distance
 
@@ -34,7 +35,7 @@ class ReferenceEnv(MPEAdapter):
                  builtin_comm: bool = False, **scenario_kwargs):
         if continuous_actions:
             raise ValueError("mpe-reference: only discrete actions are supported (continuous_actions=False)")
-        raw = simple_reference_v3.raw_env(local_ratio=local_ratio, max_cycles=max_cycles,
+        raw = mpe2_raw_env(local_ratio=local_ratio, max_cycles=max_cycles,
                                           continuous_actions=False, **scenario_kwargs)
         # Each agent hears the one other agent: dim_c trailing entries.
         comm = {a: raw.world.dim_c for a in raw.possible_agents}

@@ -21,7 +21,8 @@ can reach the listener is A3C2's learned communication.
 
 from __future__ import annotations
 
-from mpe2 import simple_speaker_listener_v4
+# The scenario's own module: its path has no version suffix, which mpe2 bumps (v3 -> v4 in 1.2.0).
+from mpe2.simple_speaker_listener.simple_speaker_listener import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter, distance
 
@@ -31,7 +32,7 @@ class SpeakerListenerEnv(MPEAdapter):
                  **scenario_kwargs):
         if continuous_actions:
             raise ValueError("mpe-speaker-listener: only discrete actions are supported (continuous_actions=False)")
-        raw = simple_speaker_listener_v4.raw_env(max_cycles=max_cycles, continuous_actions=False,
+        raw = mpe2_raw_env(max_cycles=max_cycles, continuous_actions=False,
                                                  **scenario_kwargs)
         super().__init__(raw, name="mpe-speaker-listener", roles=("speaker", "listener"), shared_reward=True,
                          builtin_comm=builtin_comm, comm_entries={"listener_0": raw.world.dim_c},

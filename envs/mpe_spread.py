@@ -1,4 +1,4 @@
-"""MPE Cooperative Navigation (mpe2 ``simple_spread_v3``): N agents cover N landmarks.
+"""MPE Cooperative Navigation (mpe2 ``simple_spread_v3/v4``): N agents cover N landmarks.
 
 | agents | ``agent_0`` .. ``agent_{N-1}`` (default N=3), role ``agent`` |
 | actions | Discrete(5), mpe2's: 0 no-op, 1 -x, 2 +x, 3 -y, 4 +y (the same in both comm modes) |
@@ -20,7 +20,8 @@ Scenario arguments (``curriculum``, ``num_agent_neighbors``, ...) pass through t
 from __future__ import annotations
 
 import numpy as np
-from mpe2 import simple_spread_v3
+# The scenario's own module: its path has no version suffix, which mpe2 bumps (v3 -> v4 in 1.2.0).
+from mpe2.simple_spread.simple_spread import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter
 
@@ -30,7 +31,7 @@ class SpreadEnv(MPEAdapter):
                  continuous_actions: bool = False, builtin_comm: bool = False, **scenario_kwargs):
         if continuous_actions:
             raise ValueError("mpe-spread: only discrete actions are supported (continuous_actions=False)")
-        raw = simple_spread_v3.raw_env(N=N, local_ratio=local_ratio, max_cycles=max_cycles,
+        raw = mpe2_raw_env(N=N, local_ratio=local_ratio, max_cycles=max_cycles,
                                        continuous_actions=False, **scenario_kwargs)
         # Under partial observability mpe2 keeps one comm slot per observed neighbour.
         neighbours = scenario_kwargs.get("num_agent_neighbors") or N - 1

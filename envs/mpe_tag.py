@@ -1,4 +1,4 @@
-"""MPE Predator-Prey (mpe2 ``simple_tag_v3``): 3 trained predators against one fixed-policy prey.
+"""MPE Predator-Prey (mpe2 ``simple_tag_v3/v4``): 3 trained predators against one fixed-policy prey.
 
 The prey (mpe2's ``agent_0``, faster than the predators) is hidden inside the adapter: it is
 not in ``possible_agents`` and is driven by ``prey_policy(prey_observation) -> action``, by
@@ -25,7 +25,8 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
-from mpe2 import simple_tag_v3
+# The scenario's own module: its path has no version suffix, which mpe2 bumps (v3 -> v4 in 1.2.0).
+from mpe2.simple_tag.simple_tag import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter
 
@@ -80,7 +81,7 @@ class TagEnv(MPEAdapter):
         if scenario_kwargs.get("num_good", 1) != 1:
             raise ValueError("mpe-tag: the predators hunt exactly one prey (num_good=1)")
         scenario_kwargs.pop("num_good", None)
-        raw = simple_tag_v3.raw_env(num_good=1, num_adversaries=num_adversaries, num_obstacles=num_obstacles,
+        raw = mpe2_raw_env(num_good=1, num_adversaries=num_adversaries, num_obstacles=num_obstacles,
                                     max_cycles=max_cycles, continuous_actions=False, **scenario_kwargs)
         if prey_policy is None:
             prey_policy = EvadeNearestPredator(

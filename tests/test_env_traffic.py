@@ -25,6 +25,38 @@ def test_parallel_seed():
     parallel_seed_test(lambda: envs.make("traffic"))
 
 
+def _first_joiner_samples(seed: int, draws: int = 20) -> tuple[str, list[int]]:
+    """Drive a traffic env with GO until a car joins; that car's first ``draws`` samples."""
+    env = envs.make("traffic")
+    env.reset(seed=seed)
+    present = set(env.agents)
+    for _ in range(200):
+        env.step({a: GO for a in env.agents})
+        joined = [a for a in env.agents if a not in present]
+        if joined:
+            space = env.action_space(joined[0])
+            return joined[0], [int(space.sample()) for _ in range(draws)]
+        present |= set(env.agents)
+    raise AssertionError("no car joined within 200 steps")
+
+
+def test_a_car_that_joins_later_samples_reproducibly_from_the_env_seed():
+    # Nobody but reset(seed) seeds a joiner's space (PettingZoo seeds only the agents present
+    # after reset), so two envs with one seed must still agree on its samples.
+    agent_a, first = _first_joiner_samples(seed=3)
+    agent_b, second = _first_joiner_samples(seed=3)
+    assert agent_a == agent_b and first == second
+    _, other_seed = _first_joiner_samples(seed=4)
+    assert other_seed != first
+
+
+def test_every_agent_gets_its_own_sample_stream():
+    env = envs.make("traffic")
+    env.reset(seed=5)
+    streams = {tuple(int(env.action_space(a).sample()) for _ in range(32)) for a in env.possible_agents}
+    assert len(streams) == len(env.possible_agents)
+
+
 def test_start_geometry():
     core = TrafficCore()
     core.reset_copies(np.array([0]), [4])

@@ -53,13 +53,15 @@ def training_options(fn):
         fn = click.option(flag, default=None, help=help_)(fn)
     fn = click.option("--env-arg", "env_args", multiple=True, metavar="KEY=VALUE",
                       help="environment constructor argument (JSON value), repeatable")(fn)
-    fn = click.option("--preset", required=True, help="a row of the paper's Table 1 (see presets.toml)")(fn)
+    fn = click.option("--paper", is_flag=True, default=False,
+                      help="Table 1's values as the paper ran them (its lr, gamma and N workers of one env each)")(fn)
+    fn = click.option("--preset", required=True, help="a row of the paper's Table 1 (`a3c2 presets`)")(fn)
     return fn
 
 
 def config_from_options(preset: str, env_args, options: dict) -> Config:
-    """The checked config: preset, then every flag that was given."""
-    return apply_options(config_from_preset(preset), env_args, options)
+    """The checked config: preset (Table 1's values with --paper), then every flag that was given."""
+    return apply_options(config_from_preset(preset, paper=bool(options.get("paper"))), env_args, options)
 
 
 def apply_options(cfg: Config, env_args, options: dict) -> Config:

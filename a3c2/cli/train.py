@@ -202,7 +202,7 @@ def _wait_or_kill(proc: subprocess.Popen, timeout: float, terminate_first: bool 
 
 def server_flags(preset: str, env_args, options: dict) -> list[str]:
     """The training flags given to ``a3c2 train``, spelled again for ``a3c2 server``."""
-    flags = ["--preset", preset]
+    flags = ["--preset", preset] + (["--paper"] if options.get("paper") else [])
     for flag, *_ in TRAINING_FLAGS:
         value = options.get(_param_name(flag))
         if value is not None:

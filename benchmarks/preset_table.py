@@ -1,0 +1,121 @@
+"""Every preset as it stands, against its CC=0 twin and the random policy.
+
+Each run is a real ``a3c2 train --preset P --out D --seed S`` (server + worker processes, the
+preset's own budget, no other flag) and its ``--comm-channels 0`` twin, then ``a3c2 eval D
+--json`` of each checkpoint (greedy). The random policy is evaluated over the same number of
+episodes with the same episode-fair counting (every env copy contributes equally).
+
+    python benchmarks/preset_table.py --seeds 1 2 3 --episodes 500 --out runs/presets
+
+Prints a markdown table (preset, budget, wall time, return CC>0, CC=0, random, the preset's key
+metric) and writes every number to OUT/results.jsonl.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import envs
+from a3c2.config import config_from_preset, preset_names
+
+A3C2 = [sys.executable, "-m", "a3c2"]
+# The metric each preset is judged by beside the return (None: the return alone).
+KEY_METRIC = {
+    "hidden-reward": "env/found", "traffic": "env/crashes", "pursuit": "env/prey_captured",
+    "navigation": "env/covered", "mpe-spread": "env/min_dist_sum", "mpe-speaker-listener": "env/final_dist",
+    "mpe-reference": "env/final_dist", "mpe-tag": "env/touches",
+}
+
+
+def train(preset: str, cc: int | None, seed: int, run_dir: Path, extra: list[str]) -> float:
+    """Train with the preset's defaults (CC overridden when given); returns the wall time in s."""
+    shutil.rmtree(run_dir, ignore_errors=True)
+    flags = ["--comm-channels", str(cc)] if cc is not None else []
+    start = time.monotonic()
+    subprocess.run([*A3C2, "train", "--preset", preset, "--seed", str(seed), *flags, *extra,
+                    "--out", str(run_dir), "--no-progress"],
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.monotonic() - start
+
+
+def evaluate(run_dir: Path, episodes: int) -> dict:
+    out = subprocess.run([*A3C2, "eval", str(run_dir), "--episodes", str(episodes), "--seed", "99", "--json"],
+                         check=True, capture_output=True, text=True).stdout
+    return json.loads(out)
+
+
+def random_policy(preset: str, episodes: int, num_envs: int = 16, seed: int = 99) -> dict:
+    """Uniform random actions; every copy contributes ceil(episodes / num_envs) episodes."""
+    cfg = config_from_preset(preset)
+    vec = envs.make_vec(cfg.env.name, num_envs, seed=seed, **cfg.env.kwargs)
+    rng = np.random.default_rng(seed)
+    limits = np.asarray(vec.num_actions)
+    per_copy = -(-episodes // num_envs)
+    done: dict[int, list] = {b: [] for b in range(num_envs)}
+    vec.reset()
+    while any(len(v) < per_copy for v in done.values()):
+        actions = (rng.random((num_envs, vec.num_agents)) * limits).astype(np.int64)
+        for ep in vec.step(actions).episodes:
+            if len(done[ep["env"]]) < per_copy:
+                done[ep["env"]].append(ep)
+    vec.close()
+    finished = [ep for b in range(num_envs) for ep in done[b]][:episodes]
+    metric = KEY_METRIC[preset]
+    values = [ep[metric[4:]] for ep in finished if metric and metric[4:] in ep]
+    return {"return_mean": float(np.mean([ep["return"] for ep in finished])),
+            metric: float(np.nanmean(values)) if values else float("nan")}
+
+
+def row(preset: str, results: list[dict], rand: dict) -> str:
+    cfg = config_from_preset(preset)
+    metric = KEY_METRIC[preset]
+
+    def mean(kind: str, key: str) -> str:
+        vals = [r[kind][key] for r in results]
+        return f"{np.mean(vals):.2f}" + (f" ± {np.std(vals):.2f}" if len(vals) > 1 else "")
+
+    wall = np.median([r["wall_cc"] for r in results] + [r["wall_cc0"] for r in results])
+    return (f"| {preset} | {cfg.train.max_steps:,} | {wall:.0f} s | {mean('cc', 'return_mean')} "
+            f"| {mean('cc0', 'return_mean')} | {rand['return_mean']:.2f} "
+            f"| {metric[4:]}: {mean('cc', metric)} / {mean('cc0', metric)} / {rand[metric]:.2f} |")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--presets", nargs="+", default=preset_names(), choices=preset_names())
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1])
+    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--out", type=Path, default=Path("runs/presets"))
+    ap.add_argument("--extra", nargs=argparse.REMAINDER, default=[],
+                    help="flags added to every train command (e.g. --max-steps 100000 for a smoke run)")
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    lines = ["| preset | budget (env steps) | wall (median) | return CC>0 | return CC=0 | random "
+             "| key metric CC>0 / CC=0 / random |", "|---|---|---|---|---|---|---|"]
+    for preset in args.presets:
+        results = []
+        for seed in args.seeds:
+            result = {"preset": preset, "seed": seed}
+            for kind, cc in (("cc", None), ("cc0", 0)):
+                run_dir = args.out / f"{preset}-{kind}-s{seed}"
+                result[f"wall_{kind}"] = train(preset, cc, seed, run_dir, args.extra)
+                result[kind] = evaluate(run_dir, args.episodes)
+            results.append(result)
+            with open(args.out / "results.jsonl", "a") as f:
+                f.write(json.dumps(result) + "\n")
+        rand = random_policy(preset, args.episodes)
+        lines.append(row(preset, results, rand))
+        print(lines[-1], flush=True)
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -2,12 +2,18 @@
 
 ``make(name, **kw)`` returns a PettingZoo ParallelEnv; ``make_vec(name, num_envs, seed, **kw)``
 returns the vectorized form (``envs.vector.VecEnv``) that training uses.
+
+``backend`` picks the implementation: None (default) the native numpy core; ``"mpe2"`` for the
+four MPE environments, the adapter over mpe2 that the native ports are tested against. Arguments
+a native port does not implement (``envs.core.UnsupportedArguments``: partial observability, a
+custom prey policy, ...) make the default build the mpe2 backend instead; ``backend="native"``
+refuses them.
 """
 
 from __future__ import annotations
 
-from envs.core import CoreParallelEnv
-from envs.registry import ENTRIES, UnknownEnvError, entry
+from envs.core import CoreParallelEnv, UnsupportedArguments
+from envs.registry import ENTRIES, MPE2, NATIVE, UnknownEnvError, entry
 from envs.vector import NativeVecEnv, ParallelVecEnv, VecEnv, VecStep
 
 __all__ = ["make", "make_vec", "names", "UnknownEnvError", "VecEnv", "VecStep"]
@@ -17,16 +23,28 @@ def names() -> list[str]:
     return list(ENTRIES)
 
 
-def make(name: str, **kwargs):
-    e = entry(name)
-    if e.core:
-        return CoreParallelEnv(e.load(e.core)(num_envs=1, **kwargs))
-    return e.load(e.parallel)(**kwargs)
+def _core(e, backend: str | None, num_envs: int, kwargs: dict):
+    """The native core, or None where the mpe2 backend must be built instead."""
+    if e.backend(backend) == MPE2:
+        return None
+    try:
+        return e.load(e.core)(num_envs=num_envs, **kwargs)
+    except UnsupportedArguments:
+        if backend == NATIVE or not e.mpe2:
+            raise
+        return None
 
 
-def make_vec(name: str, num_envs: int, seed: int | None = None, **kwargs) -> VecEnv:
+def make(name: str, backend: str | None = None, **kwargs):
     e = entry(name)
-    if e.core:
-        return NativeVecEnv(e.load(e.core)(num_envs=num_envs, **kwargs), seed=seed)
-    cls = e.load(e.parallel)
+    core = _core(e, backend, 1, kwargs)
+    return CoreParallelEnv(core) if core is not None else e.load_mpe2()(**kwargs)
+
+
+def make_vec(name: str, num_envs: int, seed: int | None = None, backend: str | None = None, **kwargs) -> VecEnv:
+    e = entry(name)
+    core = _core(e, backend, num_envs, kwargs)
+    if core is not None:
+        return NativeVecEnv(core, seed=seed)
+    cls = e.load_mpe2()
     return ParallelVecEnv(lambda: cls(**kwargs), num_envs, seed=seed, name=name)

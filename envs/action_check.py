@@ -13,7 +13,7 @@ def check_actions(env_name: str, actions: np.ndarray, num_actions, alive: np.nda
     b, j = alive.shape
     if actions.shape != (b, j):
         raise ValueError(f"{env_name}: actions must have shape {(b, j)} (envs, agents), got {actions.shape}")
-    if not np.issubdtype(actions.dtype, np.integer):
+    if actions.dtype.kind not in "iu":  # np.integer (bool is not)
         raise ValueError(f"{env_name}: actions must be integers, got dtype {actions.dtype}")
     limits = np.asarray(num_actions)[None, :]
     bad = alive & ((actions < 0) | (actions >= limits))

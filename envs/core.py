@@ -9,6 +9,10 @@ trajectories for the same seed and actions.
 Each copy has its own ``numpy.random.Generator``, seeded by ``reset_copies(..., seeds)`` and
 otherwise continuing its own stream, so copy b of a vectorized env seeded with s behaves exactly
 like a single env reset with seed s + b.
+
+A core whose constructor meets arguments it does not implement (an option only the reference
+implementation of a ported environment has) raises ``UnsupportedArguments``; ``envs.make`` then
+builds the reference backend instead, unless the native one was asked for by name.
 """
 
 from __future__ import annotations
@@ -24,11 +28,18 @@ from envs.action_check import check_actions
 from envs.space_seeding import seed_agent_spaces
 
 
+class UnsupportedArguments(ValueError):
+    """Constructor arguments this native core does not implement (the reference backend does)."""
+
+
 @dataclass(frozen=True)
 class StepResult:
     """What one lockstep step of a core returns (arrays over the B copies)."""
 
-    rewards: np.ndarray  # [B, J] float32: each agent's reward for this step (0 for absent agents)
+    # [B, J] float32, or float64 for a core that computes in float64 (the MPE ports; the single
+    # env reports those exactly, NativeVecEnv rounds them to float32 as ParallelVecEnv does):
+    # each agent's reward for this step (0 for absent agents)
+    rewards: np.ndarray
     agent_done: np.ndarray  # [B, J] bool: the agent's part ends at this step (left or episode over)
     done: np.ndarray  # [B] bool: the episode of this copy is over
     truncated: np.ndarray  # [B] bool: it ended by the time limit rather than by the task
@@ -54,6 +65,11 @@ class BatchedCore:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = num_envs
         self.rngs = [np.random.default_rng() for _ in range(num_envs)]
+
+    @property
+    def agent_names(self) -> list[str]:
+        """Agent j's name: ``{role}_{j}`` unless a core names its agents otherwise."""
+        return [f"{self.roles[j]}_{j}" for j in range(self.num_agents)]
 
     def seed_copies(self, idx: np.ndarray, seeds) -> None:
         if seeds is None:
@@ -91,6 +107,10 @@ class BatchedCore:
         """Environment-specific metrics of copy b's episode, read when it has just ended."""
         return {}
 
+    def episodes_metrics(self, idx: np.ndarray) -> list[dict]:
+        """``episode_metrics`` of each copy in ``idx`` (a core may compute them all at once)."""
+        return [self.episode_metrics(int(b)) for b in idx]
+
 
 class CoreParallelEnv(ParallelEnv):
     """A PettingZoo ParallelEnv over one copy of a ``BatchedCore``."""
@@ -102,7 +122,7 @@ class CoreParallelEnv(ParallelEnv):
             raise ValueError("CoreParallelEnv runs exactly one copy")
         self.core = core
         self.metadata = {"render_modes": [], "name": core.name}
-        self.possible_agents = [f"{core.roles[j]}_{j}" for j in range(core.num_agents)]
+        self.possible_agents = list(core.agent_names)
         self._index = {a: j for j, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
         self._over = True
@@ -160,8 +180,20 @@ class CoreParallelEnv(ParallelEnv):
             rewards[a], terminations[a], truncations[a], infos[a] = 0.0, False, False, {}
         return observations, rewards, terminations, truncations, infos
 
+    @property
+    def roles(self) -> tuple[str, ...]:
+        return tuple(self.core.roles)
+
+    @property
+    def shared_reward(self) -> bool:
+        return bool(self.core.shared_reward)
+
     def state(self) -> np.ndarray:
         return self.core.state()[0].copy()
+
+    def episode_metrics(self) -> dict:
+        """The current episode's metrics (the one just finished, after its last step)."""
+        return self.core.episode_metrics(0)
 
     def communication_graph(self) -> dict[str, list[str]]:
         """For each live agent, the agents it hears at the current step."""
@@ -186,4 +218,8 @@ def _as_action(env_name: str, agent: str, action, num_actions: int) -> int:
     if arr.shape != () or not np.issubdtype(arr.dtype, np.integer):
         raise ValueError(f"{env_name}: action for {agent} must be one integer in 0..{num_actions - 1}, "
                          f"got {action!r}")
-    return int(arr)
+    value = int(arr)
+    if not 0 <= value < num_actions:
+        raise ValueError(f"{env_name}: action {value} for agent {agent} is out of range; "
+                         f"valid actions are 0..{num_actions - 1}")
+    return value

@@ -123,7 +123,7 @@ class MPEAdapter(ParallelEnv):
         self._after_step()
         acted = self.agents
         observations = {a: self._observe(a) for a in acted}
-        rewards = {a: float(raw.rewards[a]) for a in acted}
+        rewards = self._rewards(acted)
         terminations = {a: bool(raw.terminations[a]) for a in acted}
         truncations = {a: bool(raw.truncations[a]) for a in acted}
         if any(truncations.values()) and raw.scenario.is_terminal(raw.world):
@@ -153,6 +153,10 @@ class MPEAdapter(ParallelEnv):
 
     def _after_step(self) -> None:
         pass
+
+    def _rewards(self, acted: list[str]) -> dict:
+        """This step's reward of each agent: mpe2's, unless a scenario defines its own reading."""
+        return {a: float(self.raw.rewards[a]) for a in acted}
 
     # --- internals ----------------------------------------------------------------------
     def _observe(self, agent: str) -> np.ndarray:

@@ -6,9 +6,12 @@
   agent relative to self (2(N-1)): 14 at N=3. Dropped by default: mpe2's trailing comm entries
   of the other agents (2 each), always zero because spread's agents are silent;
   ``builtin_comm=True`` keeps them (18 at N=3) |
-| reward | mpe2's: (1 - local_ratio) * global + local_ratio * local, global = -sum over landmarks of
-  the closest agent's distance, local = -(number of other agents colliding with this one);
-  different per agent unless local_ratio == 0 (then ``shared_reward``) |
+| reward | ``reward="mpe2"`` (default), mpe2's: (1 - local_ratio) * global + local_ratio * local,
+  global = -sum over landmarks of the closest agent's distance, local = -(number of other agents
+  colliding with this one); different per agent unless local_ratio == 0 (then
+  ``shared_reward``). ``reward="team_sum"``, the original MPE's (the paper's): every agent gets
+  the sum over agents of (global + local), N * global - 2 * (colliding pairs); local_ratio is
+  not used (``shared_reward``) |
 | end | truncated after ``max_cycles`` steps (25); mpe2's ``terminate_on_success`` ends it early |
 | metrics | ``min_dist_sum``: mean over the episode's steps (the state after each step, not the
   initial one) of sum over landmarks of min over agents of the distance; ``collisions``:
@@ -24,19 +27,24 @@ import numpy as np
 from mpe2.simple_spread.simple_spread import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter
+from envs.mpe_native_spread import check_reward
 
 
 class SpreadEnv(MPEAdapter):
     def __init__(self, N: int = 3, local_ratio: float = 0.5, max_cycles: int = 25,
-                 continuous_actions: bool = False, builtin_comm: bool = False, **scenario_kwargs):
+                 continuous_actions: bool = False, builtin_comm: bool = False, reward: str = "mpe2",
+                 **scenario_kwargs):
         if continuous_actions:
             raise ValueError("mpe-spread: only discrete actions are supported (continuous_actions=False)")
+        check_reward(reward)
+        self.reward = reward
         raw = mpe2_raw_env(N=N, local_ratio=local_ratio, max_cycles=max_cycles,
                                        continuous_actions=False, **scenario_kwargs)
         # Under partial observability mpe2 keeps one comm slot per observed neighbour.
         neighbours = scenario_kwargs.get("num_agent_neighbors") or N - 1
         comm = raw.world.dim_c * neighbours
-        super().__init__(raw, name="mpe-spread", roles=("agent",) * N, shared_reward=local_ratio == 0,
+        super().__init__(raw, name="mpe-spread", roles=("agent",) * N,
+                         shared_reward=local_ratio == 0 or reward == "team_sum",
                          builtin_comm=builtin_comm, comm_entries={a: comm for a in raw.possible_agents})
         sizes = np.array([a.size for a in raw.world.agents])
         self._contact = sizes[:, None] + sizes[None, :]
@@ -48,9 +56,19 @@ class SpreadEnv(MPEAdapter):
 
     def _after_step(self) -> None:
         min_dist_sum, collisions = self._now()
+        self._last = (min_dist_sum, collisions)
         self._steps += 1
         self._min_dist_total += min_dist_sum
         self._collisions += collisions
+
+    def _rewards(self, acted: list[str]) -> dict:
+        if self.reward == "mpe2":
+            return super()._rewards(acted)
+        # The original MPE's: agent i earns -(distance sum) - (agents touching i); every agent
+        # gets the team's sum, N * -(distance sum) - 2 * (touching pairs).
+        min_dist_sum, pairs = self._last
+        team = len(self.possible_agents) * (0.0 - min_dist_sum) - 2.0 * pairs
+        return {a: team for a in acted}
 
     def _now(self) -> tuple[float, int]:
         """(sum over landmarks of the closest agent's distance, colliding agent pairs), now.

@@ -2,7 +2,8 @@
 
 The prey (mpe2's ``agent_0``, faster than the predators) is hidden inside the adapter: it is
 not in ``possible_agents`` and is driven by ``prey_policy(prey_observation) -> action``, by
-default the scripted ``EvadeNearestPredator``. A checkpoint policy can be plugged in the same way.
+default the scripted ``EvadeNearestPredator`` (envs/mpe_tag_prey.py). A checkpoint policy can be
+plugged in the same way.
 
 | agents | ``adversary_0`` .. ``adversary_{K-1}`` (default K=3), role ``adversary`` |
 | actions | Discrete(5), mpe2's: 0 no-op, 1 -x, 2 +x, 3 -y, 4 +y (no built-in comm in tag) |
@@ -29,47 +30,9 @@ import numpy as np
 from mpe2.simple_tag.simple_tag import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter
+from envs.mpe_tag_prey import MOVE_DIRECTIONS, EvadeNearestPredator  # noqa: F401 (re-exported)
 
 PREY = "agent_0"
-# mpe2's discrete moves: action k pushes along MOVE_DIRECTIONS[k - 1].
-MOVE_DIRECTIONS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
-
-
-class EvadeNearestPredator:
-    """Scripted prey: move straight away from the nearest predator, turned back near the edge.
-
-    The wish is the unit vector away from the nearest predator plus, in each coordinate where
-    the point the prey would coast to (position + velocity * dt / damping = + 0.4 * velocity in
-    mpe2) lies beyond ``edge``, a push towards the centre growing linearly to 2 at |x| = 1. The
-    prey is fast and keeps its momentum, so looking at the coasting point rather than the
-    position keeps it inside the area (mpe2 penalizes it beyond 0.9) in most episodes. The move
-    is the one of the four directions with the largest dot product with the wish.
-    Deterministic and RNG-free, so seeding the env alone fixes the episode.
-    """
-
-    def __init__(self, num_obstacle_slots: int = 2, num_predator_slots: int = 3, edge: float = 0.5,
-                 coast: float = 0.4):
-        self.first = 4 + 2 * num_obstacle_slots
-        self.slots = num_predator_slots
-        self.edge = edge
-        self.coast = coast
-
-    def __call__(self, obs: np.ndarray) -> int:
-        obs = np.asarray(obs, np.float64)
-        vel, pos = obs[0:2], obs[2:4]
-        rel = obs[self.first: self.first + 2 * self.slots].reshape(self.slots, 2)
-        dist = np.linalg.norm(rel, axis=1)
-        present = dist > 0  # partial observability pads absent predators with exact zeros
-        wish = np.zeros(2)
-        if present.any():
-            k = np.flatnonzero(present)[np.argmin(dist[present])]
-            wish -= rel[k] / dist[k]
-        ahead = pos + self.coast * vel
-        over = np.clip((np.abs(ahead) - self.edge) / (1.0 - self.edge), 0.0, None)
-        wish -= np.sign(ahead) * over * 2.0
-        if not wish.any():
-            return 0
-        return int(np.argmax(MOVE_DIRECTIONS @ wish)) + 1
 
 
 class TagEnv(MPEAdapter):

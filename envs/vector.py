@@ -80,6 +80,14 @@ class EpisodeBook:
         self.lengths[b] = 0
         return record
 
+    def close_many(self, idx: np.ndarray, metrics: list[dict]) -> list[dict]:
+        """``close`` for each copy in ``idx`` (with its metrics), at once."""
+        records = [{"env": b, "return": r, "length": n, **m}
+                   for b, r, n, m in zip(idx.tolist(), self.returns[idx].tolist(), self.lengths[idx].tolist(), metrics)]
+        self.returns[idx] = 0.0
+        self.lengths[idx] = 0
+        return records
+
 
 class NativeVecEnv(VecEnv):
     def __init__(self, core: BatchedCore, seed: int | None = None):
@@ -93,7 +101,7 @@ class NativeVecEnv(VecEnv):
         self.state_dim = core.state_dim
         self.has_graph = core.has_graph
         self.shared_reward = core.shared_reward
-        self.agent_names = [f"{core.roles[j]}_{j}" for j in range(core.num_agents)]
+        self.agent_names = list(core.agent_names)
         self._book = EpisodeBook(self.num_envs, self.shared_reward)
         self._seed = seed
 
@@ -117,16 +125,16 @@ class NativeVecEnv(VecEnv):
         actions = np.asarray(actions)
         check_actions(self.name, actions, self.num_actions, self.core.alive(), self.agent_names)
         result = self.core.step(actions)
-        self._book.add(result.rewards)
+        rewards = result.rewards.astype(np.float32, copy=False)  # a float64 core's, as ParallelVecEnv
+        self._book.add(rewards)
         episodes = []
         finished = np.flatnonzero(result.done)
-        for b in finished:
-            episodes.append(self._book.close(b, self.core.episode_metrics(int(b))))
         if finished.size:
+            episodes = self._book.close_many(finished, self.core.episodes_metrics(finished))
             self.core.reset_copies(finished)
         return VecStep(
             obs=self.core.observe(),
-            rewards=result.rewards,
+            rewards=rewards,
             agent_done=result.agent_done,
             done=result.done,
             truncated=result.truncated,

@@ -1,4 +1,10 @@
-"""The MPE adapters: PettingZoo API, seeding, silenced built-in comm, metrics, vectorized form."""
+"""The MPE environments: PettingZoo API, seeding, silenced built-in comm, metrics, vectorized form.
+
+Tests that only use the public API run on both backends: the default (the native numpy port, or
+the mpe2 adapter it falls back to for arguments it does not implement) and ``backend="mpe2"``.
+Tests that read or set mpe2's world (``env.world``, ``env.raw``) run on ``backend="mpe2"``; the
+native port is held to it step for step in tests/test_mpe_native.py.
+"""
 
 from __future__ import annotations
 
@@ -24,6 +30,7 @@ CONFIGS = [
 ]
 IDS = [f"{n}-{kw}" for n, kw in CONFIGS]
 NAMES = ["mpe-spread", "mpe-speaker-listener", "mpe-reference", "mpe-tag"]
+BACKENDS = [None, "mpe2"]  # None: the default (native)
 
 
 def rel(entity, agent):
@@ -39,21 +46,24 @@ def noop(env):
 
 
 # --- PettingZoo API and seeding ------------------------------------------------------------
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name,kw", CONFIGS, ids=IDS)
-def test_parallel_api(name, kw):
+def test_parallel_api(name, kw, backend):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the API test only warns about missing or extra keys
-        parallel_api_test(envs.make(name, **kw), num_cycles=60)
+        parallel_api_test(envs.make(name, backend=backend, **kw), num_cycles=60)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name,kw", CONFIGS, ids=IDS)
-def test_parallel_seed(name, kw):
-    parallel_seed_test(lambda: envs.make(name, **kw), num_cycles=30)
+def test_parallel_seed(name, kw, backend):
+    parallel_seed_test(lambda: envs.make(name, backend=backend, **kw), num_cycles=30)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name,kw", CONFIGS, ids=IDS)
-def test_spaces_are_cached_float32_boxes_and_observations_fit(name, kw):
-    env = envs.make(name, **kw)
+def test_spaces_are_cached_float32_boxes_and_observations_fit(name, kw, backend):
+    env = envs.make(name, backend=backend, **kw)
     obs, _ = env.reset(seed=0)
     for a in env.possible_agents:
         space = env.observation_space(a)
@@ -63,38 +73,44 @@ def test_spaces_are_cached_float32_boxes_and_observations_fit(name, kw):
         assert obs[a].dtype == np.float32 and space.contains(obs[a])
 
 
-def test_action_spaces_and_roles():
-    sl = envs.make("mpe-speaker-listener")
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_action_spaces_and_roles(backend):
+    def make(name, **kw):
+        return envs.make(name, backend=backend, **kw)
+
+    sl = make("mpe-speaker-listener")
+    assert sl.possible_agents == ["speaker_0", "listener_0"]
     assert sl.action_space("speaker_0") == spaces.Discrete(1)
     assert sl.action_space("listener_0") == spaces.Discrete(5)
     assert sl.roles == ("speaker", "listener") and sl.shared_reward
-    assert envs.make("mpe-speaker-listener", builtin_comm=True).action_space("speaker_0") == spaces.Discrete(3)
-    ref = envs.make("mpe-reference")
+    assert make("mpe-speaker-listener", builtin_comm=True).action_space("speaker_0") == spaces.Discrete(3)
+    ref = make("mpe-reference")
     assert ref.action_space("agent_0") == spaces.Discrete(5) and ref.roles == ("agent", "agent")
-    assert envs.make("mpe-reference", builtin_comm=True).action_space("agent_1") == spaces.Discrete(50)
-    assert not ref.shared_reward and envs.make("mpe-reference", local_ratio=0.0).shared_reward
-    sp = envs.make("mpe-spread")
+    assert make("mpe-reference", builtin_comm=True).action_space("agent_1") == spaces.Discrete(50)
+    assert not ref.shared_reward and make("mpe-reference", local_ratio=0.0).shared_reward
+    sp = make("mpe-spread")
     assert sp.roles == ("agent",) * 3 and not sp.shared_reward
-    assert envs.make("mpe-spread", N=4, local_ratio=0.0).roles == ("agent",) * 4
-    tag = envs.make("mpe-tag")
+    assert make("mpe-spread", N=4, local_ratio=0.0).roles == ("agent",) * 4
+    tag = make("mpe-tag")
     assert tag.possible_agents == ["adversary_0", "adversary_1", "adversary_2"]
     assert tag.roles == ("adversary",) * 3 and tag.shared_reward
     for name in NAMES:
         with pytest.raises(ValueError, match="discrete"):
-            envs.make(name, continuous_actions=True)
+            make(name, continuous_actions=True)
     with pytest.raises(ValueError, match="one prey"):
-        envs.make("mpe-tag", num_good=2)
+        make("mpe-tag", num_good=2)
 
 
-def test_max_cycles_default_and_passthrough():
-    env = envs.make("mpe-reference")
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_max_cycles_default_and_passthrough(backend):
+    env = envs.make("mpe-reference", backend=backend)
     env.reset(seed=0)
     steps = 0
     while env.agents:
         _, _, term, trunc, _ = env.step(noop(env))
         steps += 1
     assert steps == 25 and all(trunc.values()) and not any(term.values())
-    env = envs.make("mpe-spread", max_cycles=3)
+    env = envs.make("mpe-spread", backend=backend, max_cycles=3)
     env.reset(seed=0)
     for _ in range(3):
         env.step(noop(env))
@@ -127,7 +143,7 @@ def expected_obs(name, env, agent_name):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_default_observation_is_exactly_the_non_comm_entries(name):
-    env = envs.make(name)
+    env = envs.make(name, backend="mpe2")
     rng = np.random.default_rng(0)
     for seed in range(5):
         obs, _ = env.reset(seed=seed)
@@ -139,7 +155,7 @@ def test_default_observation_is_exactly_the_non_comm_entries(name):
 
 @pytest.mark.parametrize("name", ["mpe-spread", "mpe-speaker-listener", "mpe-reference"])
 def test_builtin_comm_keeps_mpe2_observations_and_state(name):
-    env = envs.make(name, builtin_comm=True)
+    env = envs.make(name, backend="mpe2", builtin_comm=True)
     obs, _ = env.reset(seed=1)
     for _ in range(3):
         for a in env.possible_agents:
@@ -150,17 +166,28 @@ def test_builtin_comm_keeps_mpe2_observations_and_state(name):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_state_is_the_concatenated_adapter_observations(name):
-    env = envs.make(name)
+    env = envs.make(name, backend="mpe2")
     assert env.state().dtype == np.float32  # before any reset, as ParallelVecEnv asks for its size
     obs, _ = env.reset(seed=2)
     hidden = [env.raw.observe(a) for a in env.raw.possible_agents if a not in env.possible_agents]
     expected = np.concatenate([obs[a] for a in env.possible_agents] + hidden)
     np.testing.assert_array_equal(env.state(), expected)
-    assert envs.make_vec(name, 2, seed=0).state_dim == expected.size
+    assert envs.make_vec(name, 2, seed=0).state_dim == expected.size  # the default backend's too
+    assert envs.make(name).state().dtype == np.float32
 
 
 # --- the listener (and each reference agent) gets no trace of its goal -----------------------
-def run_with_goals(name, goal_holder, kw, steps=8):
+def set_goal(env, holder: int, k: int) -> None:
+    """Make landmark k the goal that agent ``holder`` sees (mpe2's goal_b; the native core's goal)."""
+    if hasattr(env, "world"):
+        env.world.agents[holder].goal_b = env.world.landmarks[k]
+    elif env.core.goal.ndim == 1:  # speaker-listener: the speaker's goal, one per copy
+        env.core.goal[0] = k
+    else:  # reference: goal[i, copy], agent i's goal_b
+        env.core.goal[holder, 0] = k
+
+
+def run_with_goals(name, goal_holder, kw, backend, steps=8):
     """Same seed, same moves, only the goal differs, and its holder says it whenever it can.
 
     The holder (the speaker, or the reference agent that sees the other's goal) picks word k for
@@ -169,9 +196,9 @@ def run_with_goals(name, goal_holder, kw, steps=8):
     """
     runs = []
     for k in range(3):
-        env = envs.make(name, **kw)
+        env = envs.make(name, backend=backend, **kw)
         env.reset(seed=11)
-        env.world.agents[goal_holder].goal_b = env.world.landmarks[k]
+        set_goal(env, goal_holder, k)
         holder = env.possible_agents[goal_holder]
         words = env.action_space(holder).n // (1 if name == "mpe-speaker-listener" else 5)
         trace = []
@@ -187,32 +214,34 @@ def run_with_goals(name, goal_holder, kw, steps=8):
     return runs
 
 
-def test_listener_observation_is_independent_of_the_goal():
-    runs = run_with_goals("mpe-speaker-listener", 0, {})
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_listener_observation_is_independent_of_the_goal(backend):
+    runs = run_with_goals("mpe-speaker-listener", 0, {}, backend)
     for t in range(len(runs[0])):
         for k in (1, 2):
             np.testing.assert_array_equal(runs[k][t]["listener_0"], runs[0][t]["listener_0"])
     assert not np.array_equal(runs[0][0]["speaker_0"], runs[1][0]["speaker_0"])  # the goal did differ
     # Control: the same probe sees the goal once the speaker may say it on the built-in channel.
-    leak = run_with_goals("mpe-speaker-listener", 0, {"builtin_comm": True})
+    leak = run_with_goals("mpe-speaker-listener", 0, {"builtin_comm": True}, backend)
     assert not np.array_equal(leak[0][1]["listener_0"], leak[1][1]["listener_0"])
 
 
-def test_reference_agent_observation_is_independent_of_its_own_goal():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_reference_agent_observation_is_independent_of_its_own_goal(backend):
     # agent_0's goal is agent_1's goal_b; only agent_1 may see it.
-    runs = run_with_goals("mpe-reference", 1, {})
+    runs = run_with_goals("mpe-reference", 1, {}, backend)
     for t in range(len(runs[0])):
         for k in (1, 2):
             np.testing.assert_array_equal(runs[k][t]["agent_0"], runs[0][t]["agent_0"])
     assert not np.array_equal(runs[0][0]["agent_1"], runs[1][0]["agent_1"])
-    leak = run_with_goals("mpe-reference", 1, {"builtin_comm": True})
+    leak = run_with_goals("mpe-reference", 1, {"builtin_comm": True}, backend)
     assert not np.array_equal(leak[0][1]["agent_0"], leak[1][1]["agent_0"])
 
 
 def test_silenced_speaker_actions_leave_no_trace_across_seeds():
     # Many seeded resets draw different goals; the listener's observation never holds more than
     # its velocity and the landmarks relative to it.
-    env = envs.make("mpe-speaker-listener")
+    env = envs.make("mpe-speaker-listener", backend="mpe2")
     goals = set()
     for seed in range(40):
         obs, _ = env.reset(seed=seed)
@@ -224,7 +253,7 @@ def test_silenced_speaker_actions_leave_no_trace_across_seeds():
 
 # --- metrics against the world state ------------------------------------------------------------
 def test_spread_metrics_and_reward_by_hand():
-    env = envs.make("mpe-spread")
+    env = envs.make("mpe-spread", backend="mpe2")
     env.reset(seed=4)
     w = env.world
     w.agents[1].state.p_pos = w.agents[0].state.p_pos + np.array([0.1, 0.0])  # in contact (< 0.3)
@@ -247,7 +276,7 @@ def test_spread_metrics_and_reward_by_hand():
 
 
 def test_speaker_listener_metrics_by_hand():
-    env = envs.make("mpe-speaker-listener")
+    env = envs.make("mpe-speaker-listener", backend="mpe2")
     env.reset(seed=5)
     speaker, listener = env.world.agents
     _, rewards, *_ = env.step({"speaker_0": 0, "listener_0": 2})
@@ -261,7 +290,7 @@ def test_speaker_listener_metrics_by_hand():
 
 
 def test_reference_metrics_by_hand():
-    env = envs.make("mpe-reference")
+    env = envs.make("mpe-reference", backend="mpe2")
     env.reset(seed=6)
     a0, a1 = env.world.agents
     for _ in range(2):
@@ -276,7 +305,7 @@ def test_reference_metrics_by_hand():
 
 
 def test_tag_touches_by_hand():
-    env = envs.make("mpe-tag")
+    env = envs.make("mpe-tag", backend="mpe2")
     env.reset(seed=7)
     w = env.world
     prey = env.prey()
@@ -291,13 +320,14 @@ def test_tag_touches_by_hand():
     assert env.episode_metrics() == {"touches": touches}
 
 
-def test_metrics_reach_final_infos_and_vector_records():
-    env = envs.make("mpe-tag", max_cycles=5)
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_metrics_reach_final_infos_and_vector_records(backend):
+    env = envs.make("mpe-tag", backend=backend, max_cycles=5)
     env.reset(seed=8)
     while env.agents:
         *_, infos = env.step(noop(env))
     assert all(info == env.episode_metrics() for info in infos.values())
-    vec = envs.make_vec("mpe-spread", 2, seed=0, local_ratio=0.0, max_cycles=5)
+    vec = envs.make_vec("mpe-spread", 2, seed=0, backend=backend, local_ratio=0.0, max_cycles=5)
     vec.reset()
     for _ in range(5):
         step = vec.step(np.zeros((2, 3), np.int64))
@@ -333,7 +363,7 @@ def test_custom_prey_policy_drives_the_hidden_prey():
         seen.append(obs.copy())
         return 2
 
-    env = envs.make("mpe-tag", prey_policy=go_right)
+    env = envs.make("mpe-tag", prey_policy=go_right)  # a callable: the default falls back to mpe2
     env.reset(seed=9)
     w = env.world
     apart = [(-0.8, -0.8), (-0.8, 0.8), (0.8, -0.8), (0.0, 0.0), (0.8, 0.8), (0.0, -0.8)]  # prey at 0, 0
@@ -352,6 +382,7 @@ def test_custom_prey_policy_drives_the_hidden_prey():
 
 
 # --- bad actions ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("bad,pattern", [
     ({"agent_0": 5, "agent_1": 0}, r"action 5 for agent agent_0 is out of range; valid actions are 0\.\.4"),
     ({"agent_0": -1, "agent_1": 0}, r"agent_0.*0\.\.4"),
@@ -361,19 +392,20 @@ def test_custom_prey_policy_drives_the_hidden_prey():
     ({"agent_0": 0, "agent_1": 0, "intruder": 0}, r"unknown agent.*intruder"),
     ({"agent_0": 0}, r"no action for live agent agent_1"),
 ])
-def test_bad_actions_raise_naming_agent_and_range(bad, pattern):
-    env = envs.make("mpe-reference")
+def test_bad_actions_raise_naming_agent_and_range(bad, pattern, backend):
+    env = envs.make("mpe-reference", backend=backend)
     env.reset(seed=0)
     with pytest.raises(ValueError, match=pattern):
         env.step(bad)
 
 
-def test_bad_speaker_action_and_bad_batches():
-    env = envs.make("mpe-speaker-listener")
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_bad_speaker_action_and_bad_batches(backend):
+    env = envs.make("mpe-speaker-listener", backend=backend)
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"speaker_0.*0\.\.0"):
         env.step({"speaker_0": 1, "listener_0": 0})
-    vec = envs.make_vec("mpe-speaker-listener", 2, seed=0)
+    vec = envs.make_vec("mpe-speaker-listener", 2, seed=0, backend=backend)
     vec.reset()
     with pytest.raises(ValueError, match=r"speaker_0.*0\.\.0"):
         vec.step(np.array([[0, 0], [1, 0]]))
@@ -384,11 +416,12 @@ def test_bad_speaker_action_and_bad_batches():
 
 
 # --- vectorized form == single env -------------------------------------------------------------
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", NAMES)
-def test_vectorized_matches_single_envs(name):
+def test_vectorized_matches_single_envs(name, backend):
     num, seed, cycles = 3, 20, 4
-    vec = envs.make_vec(name, num, seed=seed, max_cycles=cycles)
-    singles = [envs.make(name, max_cycles=cycles) for _ in range(num)]
+    vec = envs.make_vec(name, num, seed=seed, backend=backend, max_cycles=cycles)
+    singles = [envs.make(name, backend=backend, max_cycles=cycles) for _ in range(num)]
     first = vec.reset()
     obs = [s.reset(seed=seed + b)[0] for b, s in enumerate(singles)]
     rng = np.random.default_rng(1)

@@ -104,7 +104,7 @@ def place_every_agent_on_a_landmark(env) -> None:
 def test_a_success_on_the_final_cycle_is_a_termination_on_every_mpe2_version():
     # mpe2 1.1 gave the time limit precedence (a truncation), 1.2 the success (a termination);
     # the adapter reports a termination on both, so returns and dones do not change with mpe2.
-    env = envs.make("mpe-spread", max_cycles=2, terminate_on_success=True)
+    env = envs.make("mpe-spread", backend="mpe2", max_cycles=2, terminate_on_success=True)
     env.reset(seed=4)
     env.step({a: 0 for a in env.agents})
     place_every_agent_on_a_landmark(env.raw)
@@ -115,7 +115,7 @@ def test_a_success_on_the_final_cycle_is_a_termination_on_every_mpe2_version():
 
 
 def test_a_success_before_the_limit_terminates_and_no_success_truncates():
-    env = envs.make("mpe-spread", max_cycles=5, terminate_on_success=True)
+    env = envs.make("mpe-spread", backend="mpe2", max_cycles=5, terminate_on_success=True)
     env.reset(seed=4)
     place_every_agent_on_a_landmark(env.raw)
     _, _, terminations, truncations, _ = env.step({a: 0 for a in env.agents})

@@ -66,6 +66,7 @@ def rollout(env_name, episodes, num_envs, seed):
 def _register() -> None:
     from a3c2.cli.deploy import deploy
     from a3c2.cli.evaluate import evaluate_command
+    from a3c2.cli.plot import plot_command
     from a3c2.cli.presets import presets_command
     from a3c2.cli.server import server
     from a3c2.cli.status import status
@@ -74,6 +75,7 @@ def _register() -> None:
 
     main.add_command(train)
     main.add_command(evaluate_command)
+    main.add_command(plot_command)
     main.add_command(presets_command)
     main.add_command(deploy)
     main.add_command(server)

@@ -1,0 +1,122 @@
+"""mpe-spread on the native backend: mpe2's ``simple_spread`` for B copies in numpy.
+
+Spaces, rewards, metrics and arguments are those of the mpe2 adapter (envs/mpe_spread.py,
+docs/ENVIRONMENTS.md), computed as mpe2 computes them (envs/mpe_native_core.py):
+
+| reset | per copy, mpe2's draws: each agent's position, then each landmark's, U(-1, 1)^2 |
+| reward | ``reward="team_sum"``: N * g - 2 * (touching pairs) for every agent (the original MPE's);
+  ``reward="mpe2"`` (default): g * (1 - local_ratio) + l_i * local_ratio, g = 0 - (closest agent's distance) for each
+  landmark in turn, l_i = -(number of other agents within 0.15 + 0.15) |
+| end | terminate_on_success: every landmark has an agent within 0.1; else after max_cycles |
+Not native (``backend='mpe2'``, or the default's fallback): partial observability
+(num_agent_neighbors, num_landmark_neighbors, radius), curriculum, render_mode.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.core import StepResult
+from envs.mpe_native_core import NUM_MOVES, Body, MPECore, refuse_unported
+
+# reward="mpe2": mpe2's local_ratio mix; "team_sum": the original MPE's (the paper's) team reward.
+REWARDS = ("mpe2", "team_sum")
+AGENT_SIZE = 0.15
+CAPTURE_RADIUS = 0.1  # mpe2's Scenario.CAPTURE_RADIUS
+DIM_C = 2
+
+
+def check_reward(reward: str) -> None:
+    if reward not in REWARDS:
+        raise ValueError(f"mpe-spread: reward must be one of {', '.join(REWARDS)}, got {reward!r}")
+
+
+class SpreadCore(MPECore):
+    name = "mpe-spread"
+
+    def __init__(self, num_envs: int = 1, N: int = 3, local_ratio: float = 0.5, max_cycles: int = 25,
+                 continuous_actions: bool = False, builtin_comm: bool = False, render_mode=None,
+                 dynamic_rescaling: bool = True, benchmark_data: bool = False, curriculum: bool = False,
+                 terminate_on_success: bool = False, num_agent_neighbors=None, num_landmark_neighbors=None,
+                 radius=None, knn_mode: str = "compact", reward: str = "mpe2"):
+        check_reward(reward)
+        self.reward = reward
+        refuse_unported(self.name, continuous_actions, render_mode, curriculum, num_agent_neighbors,
+                        num_landmark_neighbors, radius, knn_mode)
+        if not 0.0 <= local_ratio <= 1.0:
+            raise ValueError(f"{self.name}: local_ratio is a proportion in [0, 1], got {local_ratio}")
+        if N < 1:
+            raise ValueError(f"{self.name}: N must be >= 1, got {N}")
+        super().__init__(num_envs)
+        self.N = N
+        self.local_ratio = local_ratio
+        self.builtin_comm = bool(builtin_comm)
+        self.num_agents = N
+        obs_dim = 4 + 2 * N + 2 * (N - 1) + (DIM_C * (N - 1) if self.builtin_comm else 0)
+        self.obs_dims = (obs_dim,) * N
+        self.world_obs_dims = self.obs_dims
+        self.num_actions = (NUM_MOVES,) * N
+        self.roles = ("agent",) * N
+        self.state_dim = N * obs_dim
+        self.shared_reward = local_ratio == 0 or reward == "team_sum"
+        self._build_world([Body(size=AGENT_SIZE, movable=True, collide=True)] * N,
+                          [Body(collide=False)] * N, max_cycles, terminate_on_success)
+        self._others = np.array([[o for o in range(N) if o != i] for i in range(N)], np.int64).reshape(N, N - 1)
+        self._contact = AGENT_SIZE + AGENT_SIZE
+        self._not_self = ~np.eye(N, dtype=bool)[:, :, None]
+        self._min_dist_total = np.zeros(num_envs)
+        self._collisions = np.zeros(num_envs, np.int64)
+        self.reset_copies(np.arange(num_envs))
+
+    def _draw(self, idx, rngs):
+        # uniform(-1, +1, 2) for each agent, then for each landmark
+        self._place(idx, slice(None), [rng.random((2 * self.N, 2)) for rng in rngs], low=-1.0)
+
+    def _start_episodes(self, idx):
+        self._min_dist_total[idx] = 0.0
+        self._collisions[idx] = 0
+
+    def _closest(self) -> np.ndarray:
+        """[landmarks, B]: the closest agent's distance to each landmark (mpe2's min(dists))."""
+        agents, landmarks = self.pos[: self.N], self.pos[self.N:]
+        return self.distance(agents[:, None], landmarks[None, :]).min(axis=0)
+
+    def step(self, actions):
+        self._move(np.asarray(actions).T % NUM_MOVES)
+        closest = self._closest()
+        team = 0.0 - closest[0]  # global_reward: rew = 0; rew -= min(dists), landmark by landmark
+        for lm in range(1, self.N):
+            team = team - closest[lm]
+        agents = self.pos[: self.N]
+        touching = (self.distance(agents[:, None], agents[None, :]) < self._contact) & self._not_self
+        local = 0.0 - touching.sum(axis=1)  # reward: -1.0 per other agent in contact
+        if self.reward == "team_sum":  # the original MPE's, as envs/mpe_spread.py computes it
+            pairs = touching.sum(axis=(0, 1)) // 2
+            rewards = np.broadcast_to(self.N * team - 2.0 * pairs, local.shape).copy()
+        else:
+            rewards = team * (1 - self.local_ratio) + local * self.local_ratio
+        # The adapter's metric sums each copy's row (numpy's pairwise sum from 8 landmarks on).
+        self._min_dist_total += np.ascontiguousarray(closest.T).sum(axis=1)
+        self._collisions += touching.sum(axis=(0, 1)) // 2
+        done, truncated = self._end((closest < CAPTURE_RADIUS).all(axis=0))
+        return StepResult(self._per_copy(rewards), self._agent_done(done), done, truncated)
+
+    def _world_obs_t(self):
+        n, b = self.N, self.num_envs
+        agents, landmarks = self.pos[:n], self.pos[n:]
+        obs = np.zeros((n, self.obs_dims[0], b))
+        obs[:, 0:2] = self.vel[:n]
+        obs[:, 2:4] = agents
+        obs[:, 4: 4 + 2 * n] = (landmarks[None, :] - agents[:, None]).reshape(n, 2 * n, b)
+        others = agents[self._others] - agents[:, None]  # [N, N-1, 2, B], world order
+        obs[:, 4 + 2 * n: 4 + 2 * n + 2 * (n - 1)] = others.reshape(n, 2 * (n - 1), b)
+        # builtin_comm: the other agents' comm states, always 0 (spread's agents are silent)
+        return obs
+
+    def episodes_metrics(self, idx):
+        steps = self.t[idx]
+        mean = self._min_dist_total[idx] / np.maximum(steps, 1)
+        if not steps.all():  # no step to average over yet: the initial state's value (as the adapter)
+            first = idx[steps == 0]
+            mean[steps == 0] = np.ascontiguousarray(self._closest()[:, first].T).sum(axis=1)
+        return [{"min_dist_sum": m, "collisions": c} for m, c in zip(mean.tolist(), self._collisions[idx].tolist())]

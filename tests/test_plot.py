@@ -1,0 +1,83 @@
+"""`a3c2 plot`: seeds of one setting aggregate to mean +- std, settings get their own curve."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from a3c2.config import config_from_preset
+from a3c2.learning_curves import CurveError, group_runs, load_run
+
+
+def make_run(root, name, cc, seed, points):
+    """A run directory with the config of hidden-reward at CC=cc, seed, and (env_steps, return) lines."""
+    run = root / name
+    run.mkdir()
+    cfg = config_from_preset("hidden-reward", {"model.comm_channels": cc, "train.seed": seed})
+    (run / "config.json").write_text(cfg.to_json())
+    lines = [{"time": i * 5.0, "env_steps": x, "episodes": 10 * x, "return_mean": y, "env/found": y / 100}
+             for i, (x, y) in enumerate(points)]
+    (run / "metrics.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
+    return run
+
+
+@pytest.fixture
+def runs(tmp_path):
+    return [make_run(tmp_path, "a", 20, 1, [(0, 0.0), (10, 10.0)]),
+            make_run(tmp_path, "b", 20, 2, [(0, 2.0), (10, 12.0), (20, 30.0)]),
+            make_run(tmp_path, "c", 0, 1, [(0, 1.0), (4, 3.0)])]
+
+
+def test_seeds_are_one_curve_with_mean_and_std_on_their_common_range(runs):
+    groups = group_runs([load_run(r) for r in runs])
+    assert [g.label for g in groups] == ["hidden-reward CC=20 (2 seeds)", "hidden-reward CC=0"]
+    grid, mean, std = groups[0].curve("env_steps", "return_mean", points=11)
+    # Common range 0..10; at x=5 the runs read 5 and 7: mean 6, population std 1.
+    assert grid[0] == 0 and grid[-1] == 10
+    assert mean[5] == pytest.approx(6.0) and std[5] == pytest.approx(1.0)
+    grid, mean, std = groups[1].curve("env_steps", "return_mean")
+    assert list(grid) == [0, 4] and list(mean) == [1.0, 3.0] and not std.any()
+
+
+def test_other_axes_and_metrics(runs):
+    group = group_runs([load_run(r) for r in runs[:2]])[0]
+    grid, mean, _ = group.curve("episodes", "env/found", points=3)
+    assert list(grid) == [0, 50, 100] and np.allclose(mean, [0.01, 0.06, 0.11])
+    with pytest.raises(CurveError, match="no metrics line reports 'env/nothing'"):
+        group.curve("time", "env/nothing")
+
+
+def run_plot(*args):
+    return subprocess.run([sys.executable, "-m", "a3c2", "plot", *map(str, args)], capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_plot_writes_png_svg_and_pdf(runs, tmp_path):
+    for name, magic in [("fig.png", b"\x89PNG"), ("fig.svg", b"<?xml"), ("fig.pdf", b"%PDF")]:
+        out = tmp_path / "figs" / name
+        proc = run_plot(*runs, "--out", out, "--bound", "random=2.5", "--label", "CC=20", "--label", "CC=0")
+        assert proc.returncode == 0, proc.stderr
+        assert out.read_bytes().startswith(magic) and out.stat().st_size > 1000
+    assert "2 curve(s) of return_mean against env_steps" in proc.stdout
+
+
+@pytest.mark.parametrize("extra,needle", [
+    (["--metric", "env/nothing"], "no metrics line reports 'env/nothing'"),
+    (["--label", "only-one"], "1 --label for 2 curves"),
+    (["--bound", "random"], "--bound needs NAME=NUMBER"),
+])
+def test_bad_input_is_one_line_and_exit_2(runs, tmp_path, extra, needle):
+    proc = run_plot(*runs, "--out", tmp_path / "f.png", *extra)
+    assert proc.returncode == 2 and needle in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "f.png").exists()
+
+
+def test_a_directory_that_is_not_a_run_and_a_bad_suffix_are_refused(tmp_path, runs):
+    proc = run_plot(tmp_path, "--out", tmp_path / "f.png")
+    assert proc.returncode == 2 and "is not a run directory" in proc.stderr
+    proc = run_plot(*runs, "--out", tmp_path / "f.jpg")
+    assert proc.returncode == 2 and "--out must end in .png, .svg, .pdf" in proc.stderr

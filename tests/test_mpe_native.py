@@ -199,7 +199,7 @@ def test_backend_switch_default_reference_and_fallback():
     assert envs.make("navigation", backend="native").core.name == "navigation"
     # Arguments only mpe2 implements: the default builds the mpe2 backend, backend="native" refuses.
     for name, kw in [("mpe-spread", {"num_agent_neighbors": 1}), ("mpe-spread", {"curriculum": True}),
-                     ("mpe-tag", {"radius": 0.5}), ("mpe-tag", {"prey_policy": lambda obs: 0}),
+                     ("mpe-tag", {"num_landmark_neighbors": 1}), ("mpe-tag", {"prey_policy": lambda obs: 0}),
                      ("mpe-tag", {"prey_policy": EvadeNearestPredator(num_obstacle_slots=3)})]:
         assert not isinstance(envs.make(name, **kw), CoreParallelEnv)
         assert not hasattr(envs.make_vec(name, 2, **kw), "core")

@@ -52,8 +52,10 @@ print(base, now, peak)
 """
 
 
-def random_policy(name: str, backend: str, episodes: int, num_envs: int = 16, seed: int = 0) -> dict:
-    vec = envs.make_vec(name, num_envs, seed=seed, backend=backend)
+def random_episodes(name: str, backend: str | None, episodes: int, num_envs: int = 16, seed: int = 0,
+                    **kwargs) -> list[dict]:
+    """The records of ``episodes`` uniformly random episodes; every copy contributes equally."""
+    vec = envs.make_vec(name, num_envs, seed=seed, backend=backend, **kwargs)
     per_copy = -(-episodes // num_envs)
     rng = np.random.default_rng(seed)
     limits = np.asarray(vec.num_actions)
@@ -64,7 +66,11 @@ def random_policy(name: str, backend: str, episodes: int, num_envs: int = 16, se
             if len(done[ep["env"]]) < per_copy:
                 done[ep["env"]].append(ep)
     vec.close()
-    eps = [e for b in done for e in done[b]][:episodes]
+    return [e for b in done for e in done[b]][:episodes]
+
+
+def random_policy(name: str, backend: str, episodes: int, num_envs: int = 16, seed: int = 0) -> dict:
+    eps = random_episodes(name, backend, episodes, num_envs, seed)
     returns = np.array([e["return"] for e in eps])
     lengths = np.array([e["length"] for e in eps])
     return {"episodes": len(eps), "return_mean": float(returns.mean()), "return_std": float(returns.std()),

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-import envs
 from a3c2.config import config_from_preset, preset_names
+from env_throughput import random_episodes  # benchmarks/, this script's folder
 
 A3C2 = [sys.executable, "-m", "a3c2"]
 # The metric each preset is judged by beside the return (None: the return alone).
@@ -52,24 +52,12 @@ def evaluate(run_dir: Path, episodes: int) -> dict:
     return json.loads(out)
 
 
-def random_policy(preset: str, episodes: int, num_envs: int = 16, seed: int = 99) -> dict:
-    """Uniform random actions; every copy contributes ceil(episodes / num_envs) episodes."""
+def random_policy(preset: str, episodes: int, seed: int = 99) -> dict:
+    """Uniform random actions on the preset's env, with eval's episode-fair counting."""
     cfg = config_from_preset(preset)
-    vec = envs.make_vec(cfg.env.name, num_envs, seed=seed, **cfg.env.kwargs)
-    rng = np.random.default_rng(seed)
-    limits = np.asarray(vec.num_actions)
-    per_copy = -(-episodes // num_envs)
-    done: dict[int, list] = {b: [] for b in range(num_envs)}
-    vec.reset()
-    while any(len(v) < per_copy for v in done.values()):
-        actions = (rng.random((num_envs, vec.num_agents)) * limits).astype(np.int64)
-        for ep in vec.step(actions).episodes:
-            if len(done[ep["env"]]) < per_copy:
-                done[ep["env"]].append(ep)
-    vec.close()
-    finished = [ep for b in range(num_envs) for ep in done[b]][:episodes]
+    finished = random_episodes(cfg.env.name, None, episodes, seed=seed, **cfg.env.kwargs)
     metric = KEY_METRIC[preset]
-    values = [ep[metric[4:]] for ep in finished if metric and metric[4:] in ep]
+    values = [ep[metric[4:]] for ep in finished if metric[4:] in ep]
     return {"return_mean": float(np.mean([ep["return"] for ep in finished])),
             metric: float(np.nanmean(values)) if values else float("nan")}
 

@@ -75,10 +75,8 @@ class EpisodeBook:
         self.lengths += 1
 
     def close(self, b: int, metrics: dict) -> dict:
-        record = {"env": int(b), "return": float(self.returns[b]), "length": int(self.lengths[b]), **metrics}
-        self.returns[b] = 0.0
-        self.lengths[b] = 0
-        return record
+        """The record of copy b's episode, which has just ended; its counters start again."""
+        return self.close_many(np.array([b]), [metrics])[0]
 
     def close_many(self, idx: np.ndarray, metrics: list[dict]) -> list[dict]:
         """``close`` for each copy in ``idx`` (with its metrics), at once."""

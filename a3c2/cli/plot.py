@@ -15,12 +15,12 @@ FORMATS = (".png", ".svg", ".pdf")
 def _bounds(items) -> dict[str, float]:
     bounds = {}
     for item in items:
-        name, sep, value = item.partition("=")
+        name, _, value = item.partition("=")
         try:
             bounds[name] = float(value)
         except ValueError:
-            raise UserError(f"--bound needs NAME=NUMBER, got {item!r}") from None
-        if not sep or not name:
+            name = ""
+        if not name:
             raise UserError(f"--bound needs NAME=NUMBER, got {item!r}")
     return bounds
 

@@ -1,13 +1,17 @@
 """The communication channel shared by training (on tensors, differentiable) and deployment.
 
 A message sent by agent s at step t reaches agent r at step t + 1 through, in order:
-1. topology: does r hear s at all (broadcast, the environment's graph, or unicast s -> s + 1);
+1. topology: does r hear s at all (broadcast, the environment's graph at the receiving step
+   t + 1, as the paper's reference reads it, or unicast s -> s + 1);
 2. loss: dropped with probability p_loss; dropped messages and absent senders deliver rc_initial;
-3. noise: N(0, sigma) added to the content of what is delivered;
-4. jumble: with probability p_jumble the receiver gets, in every delivered slot, the sum (or
-   mean) of all it received instead of the distinct messages.
-The receiver's input is fixed slots (one per possible sender, in agent order, skipping itself)
-or an aggregate (sum or mean of what arrived), which copes with any team size.
+3. noise: N(0, sigma) added to the content of what is delivered, one draw per sender and step on
+   all its channels (the paper's) or one per receiver, sender and channel;
+4. jumble: with probability p_jumble a delivered slot holds the sum (or mean) of all the receiver
+   got instead of its sender's message, decided per slot (the paper's) or once per receiver.
+The receiver's input is fixed slots (one per possible sender, in agent order, skipping itself),
+one slot per neighbour role of the environment's graph (``receive="roles"``: traffic's car
+before, car after and crossing car, as the reference feeds its cars), or an aggregate (sum or
+mean of what arrived), which copes with any team size.
 
 Random draws (``draw``, numpy) are separate from the differentiable mapping (``receive``,
 torch), so the trainer can replay exactly the draws its rollout used.
@@ -29,15 +33,22 @@ class ChannelDraws:
 
     delivered: np.ndarray  # [B, Jr, Js] float32, 1 where s's message reached r
     noise: np.ndarray | None  # [B, Jr, Js, CC] float32, or None without noise
-    jumbled: np.ndarray | None  # [B, Jr] bool, or None without jumble
+    jumbled: np.ndarray | None  # [B, Jr, Js] bool, or None without jumble
     attempted: int = 0  # messages the topology allowed between present agents
     lost: int = 0  # of those, dropped by the injected loss
+    roles: np.ndarray | None = None  # [B, Jr, Js] int8, s's role for r (1..R, 0 none) with receive=roles
 
 
-def rc_dim(cfg: ChannelConfig, num_agents: int, cc: int) -> int:
+def rc_dim(cfg: ChannelConfig, num_agents: int, cc: int, graph_roles: int = 0) -> int:
     if cc == 0:
         return 0
-    return (num_agents - 1) * cc if cfg.receive == "slots" else cc
+    if cfg.receive == "slots":
+        return (num_agents - 1) * cc
+    if cfg.receive == "roles":
+        if graph_roles < 1:
+            raise ValueError("receive=roles needs an environment whose graph names neighbour roles (traffic)")
+        return graph_roles * cc
+    return cc
 
 
 def message_dim(cfg: ChannelConfig, num_agents: int, cc: int) -> int:
@@ -51,10 +62,11 @@ def others_index(num_agents: int) -> np.ndarray:
 
 
 def topology_mask(cfg: ChannelConfig, num_agents: int, graph: np.ndarray | None, num_envs: int) -> np.ndarray:
-    """[B, Jr, Js] bool: who may hear whom this step (never oneself)."""
+    """[B, Jr, Js] bool: who may hear whom this step (never oneself). ``graph`` is nonzero
+    where the receiver hears the sender (its value, where the env names roles, is the role)."""
     j = num_agents
     if cfg.topology == "local" and graph is not None:
-        mask = graph.astype(bool).copy()
+        mask = graph != 0
     elif cfg.topology == "unicast":
         mask = np.zeros((num_envs, j, j), bool)
         senders = np.arange(j)
@@ -69,9 +81,10 @@ def draw(cfg: ChannelConfig, rng: np.random.Generator, cc: int, graph: np.ndarra
          senders_alive: np.ndarray, receivers_alive: np.ndarray, same_episode: np.ndarray) -> ChannelDraws:
     """Draw one step's delivery for messages sent now and received at the next step.
 
-    ``senders_alive`` [B, J] is who sends now, ``receivers_alive`` [B, J] who is there to receive
-    at the next step, ``same_episode`` [B] false where the episode ended in between (nothing crosses
-    an episode boundary).
+    ``graph`` is the environment's graph at the next step, the receiving one. ``senders_alive``
+    [B, J] is who sends now, ``receivers_alive`` [B, J] who is there to receive at the next step,
+    ``same_episode`` [B] false where the episode ended in between (nothing crosses an episode
+    boundary).
     """
     b, j = senders_alive.shape
     allowed = topology_mask(cfg, j, graph, b)
@@ -82,24 +95,45 @@ def draw(cfg: ChannelConfig, rng: np.random.Generator, cc: int, graph: np.ndarra
         dropped = rng.random(allowed.shape) < cfg.p_loss
         delivered = allowed & ~dropped
         lost = int((allowed & dropped).sum())
-    noise = None
-    if cfg.noise > 0 and cc > 0:
-        noise = (rng.standard_normal((b, j, j, cc)) * cfg.noise).astype(np.float32)
-    jumbled = rng.random((b, j)) < cfg.p_jumble if cfg.p_jumble > 0 else None
-    return ChannelDraws(delivered.astype(np.float32), noise, jumbled, int(allowed.sum()), lost)
+    noise = _draw_noise(cfg, rng, b, j, cc) if cfg.noise > 0 and cc > 0 else None
+    jumbled = _draw_jumble(cfg, rng, b, j) if cfg.p_jumble > 0 else None
+    roles = None
+    if cfg.receive == "roles":
+        if graph is None:
+            raise ValueError("receive=roles needs the environment's graph (topology=local on an env with one)")
+        roles = np.where(allowed, graph, 0).astype(np.int8)
+    return ChannelDraws(delivered.astype(np.float32), noise, jumbled, int(allowed.sum()), lost, roles)
+
+
+def _draw_noise(cfg: ChannelConfig, rng: np.random.Generator, b: int, j: int, cc: int) -> np.ndarray:
+    """[B, Jr, Js, CC] noise. The paper's reference adds one scalar to a sender's whole message,
+    so every channel and every receiver of that sender hears the same offset."""
+    if cfg.noise_mode == "sender":
+        per_sender = rng.standard_normal((b, 1, j, 1)) * cfg.noise
+        return np.broadcast_to(per_sender, (b, j, j, cc)).astype(np.float32)
+    return (rng.standard_normal((b, j, j, cc)) * cfg.noise).astype(np.float32)
+
+
+def _draw_jumble(cfg: ChannelConfig, rng: np.random.Generator, b: int, j: int) -> np.ndarray:
+    """[B, Jr, Js] bool: the slots (of delivered messages) that hold the jumbled sum instead."""
+    if cfg.jumble_mode == "slot":
+        return rng.random((b, j, j)) < cfg.p_jumble
+    return np.repeat((rng.random((b, j)) < cfg.p_jumble)[:, :, None], j, axis=2)
 
 
 def silent_draws(num_envs: int, num_agents: int) -> ChannelDraws:
     """Nothing delivered: what the first step of an episode receives (rc_initial everywhere)."""
-    return ChannelDraws(np.zeros((num_envs, num_agents, num_agents), np.float32), None, None)
+    shape = (num_envs, num_agents, num_agents)
+    return ChannelDraws(np.zeros(shape, np.float32), None, None, roles=np.zeros(shape, np.int8))
 
 
 class Channel:
     """The differentiable mapping from sent messages to received inputs, for J agents."""
 
-    def __init__(self, cfg: ChannelConfig, num_agents: int, cc: int):
+    def __init__(self, cfg: ChannelConfig, num_agents: int, cc: int, graph_roles: int = 0):
         self.cfg, self.num_agents, self.cc = cfg, num_agents, cc
-        self.rc_dim = rc_dim(cfg, num_agents, cc)
+        self.rc_dim = rc_dim(cfg, num_agents, cc, graph_roles)
+        self._role_ids = torch.arange(1, graph_roles + 1)[:, None]  # [R, 1], matched against roles
         others = others_index(num_agents)
         self._slots = torch.from_numpy(others)
         self._rows = torch.arange(num_agents)[:, None]
@@ -112,11 +146,12 @@ class Channel:
         self._to_k = torch.from_numpy(to_k)
 
     def receive(self, sent: torch.Tensor, delivered: torch.Tensor, noise: torch.Tensor | None = None,
-                jumbled: torch.Tensor | None = None) -> torch.Tensor:
+                jumbled: torch.Tensor | None = None, roles: torch.Tensor | None = None) -> torch.Tensor:
         """Received inputs [..., Jr, rc_dim] from sent messages.
 
         ``sent`` is [..., Js, CC], or [..., Js, (J-1)*CC] with per-receiver messages;
-        ``delivered`` [..., Jr, Js] (0/1 floats), ``noise`` [..., Jr, Js, CC], ``jumbled`` [..., Jr].
+        ``delivered`` [..., Jr, Js] (0/1 floats), ``noise`` [..., Jr, Js, CC], ``jumbled``
+        [..., Jr, Js] bool, ``roles`` [..., Jr, Js] integers (receive=roles only).
         """
         if self.rc_dim == 0:
             return sent.new_zeros(*delivered.shape[:-1], 0)
@@ -127,17 +162,29 @@ class Channel:
         content = msgs * d
         count = delivered.sum(-1, keepdim=True)  # [..., Jr, 1]
         init = self.cfg.rc_initial
-        if self.cfg.receive != "slots":
+        if self.cfg.receive in ("sum", "mean"):
             total = content.sum(-2)
             agg = total / count.clamp(min=1.0) if self.cfg.receive == "mean" else total
             return agg + init * (count == 0).to(agg.dtype) if init else agg
         if jumbled is not None:
             total = content.sum(-2, keepdim=True)
             mixed = total / count.unsqueeze(-1).clamp(min=1.0) if self.cfg.jumble == "mean" else total
-            content = torch.where(jumbled[..., None, None], d * mixed, content)
+            content = torch.where(jumbled.unsqueeze(-1), d * mixed, content)
+        if self.cfg.receive == "roles":
+            return self._by_role(content, delivered, roles)
         if init:
             content = content + (1.0 - d) * init
         slots = content[..., self._rows, self._slots, :]  # [..., Jr, J-1, CC]
+        return slots.flatten(-2)
+
+    def _by_role(self, content: torch.Tensor, delivered: torch.Tensor, roles: torch.Tensor) -> torch.Tensor:
+        """[..., Jr, R*CC]: slot k holds what the receiver's role-k neighbour sent (summed if two
+        share a role), rc_initial where none was delivered."""
+        onehot = (roles.to(torch.int64).unsqueeze(-2) == self._role_ids).to(content.dtype)  # [..., Jr, R, Js]
+        slots = onehot @ content  # [..., Jr, R, CC]
+        if self.cfg.rc_initial:
+            filled = (onehot @ delivered.unsqueeze(-1)).clamp(max=1.0)
+            slots = slots + (1.0 - filled) * self.cfg.rc_initial
         return slots.flatten(-2)
 
     def _as_received(self, sent: torch.Tensor) -> torch.Tensor:

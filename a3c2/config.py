@@ -20,7 +20,8 @@ class ConfigError(ValueError):
 @dataclass
 class EnvConfig:
     name: str = "hidden-reward"
-    """environment name from the registry (``a3c2 envs``)"""
+    """environment name from the registry (``a3c2 envs``), or ``"package.module:factory"``: any
+    importable callable returning a PettingZoo ParallelEnv (``envs.imported``)"""
     kwargs: dict = field(default_factory=dict)
     """constructor arguments of the environment (sizes, limits)"""
 
@@ -48,15 +49,23 @@ class ChannelConfig:
     per_receiver: bool = False
     """each sender emits a distinct message for every receiver (instead of one message to all)"""
     receive: str = "slots"
-    """receiver input: slots (one per possible sender), sum or mean of what was received"""
+    """receiver input: slots (one per possible sender), roles (one per neighbour role the
+    environment's graph names, e.g. traffic's car before, car after and crossing car), sum or mean
+    of what was received"""
     p_loss: float = 0.0
     """probability that a message is dropped (the receiver gets rc_initial)"""
     noise: float = 0.0
     """standard deviation of Gaussian noise added to delivered message content"""
+    noise_mode: str = "sender"
+    """sender (the paper's): one N(0, sigma) draw per sender and step, added to all its channels
+    and heard alike by every receiver; independent: a draw per receiver, sender and channel"""
     p_jumble: float = 0.0
-    """probability that a receiver gets the sum of its messages in place of the distinct ones"""
+    """probability that a delivered message is replaced by the sum of the receiver's messages
+    (per slot or per receiver: ``jumble_mode``)"""
     jumble: str = "sum"
-    """what a jumbled receiver gets in each delivered slot: sum or mean of its delivered messages"""
+    """what a jumbled slot gets: the sum or mean of the receiver's delivered messages"""
+    jumble_mode: str = "slot"
+    """slot (the paper's): a coin per delivered slot; receiver: one coin per receiver for all its slots"""
     rc_initial: float = 0.0
     """value of every entry of a message that was not received"""
 
@@ -110,8 +119,10 @@ class Config:
         _one_of("message", m.message, ("tanh", "binary"))
         _one_of("sharing", m.sharing, ("role", "agent"))
         _one_of("topology", c.topology, ("broadcast", "local", "unicast"))
-        _one_of("receive", c.receive, ("slots", "sum", "mean"))
+        _one_of("receive", c.receive, ("slots", "roles", "sum", "mean"))
         _one_of("jumble", c.jumble, ("sum", "mean"))
+        _one_of("noise_mode", c.noise_mode, ("sender", "independent"))
+        _one_of("jumble_mode", c.jumble_mode, ("slot", "receiver"))
         if m.comm_channels < 0:
             raise ConfigError(f"--comm-channels must be >= 0, got {m.comm_channels}")
         if m.size_x < 1:
@@ -124,6 +135,8 @@ class Config:
             raise ConfigError(f"--noise must be >= 0, got {c.noise}")
         if c.per_receiver and c.receive != "slots":
             raise ConfigError("per-receiver messages need receive=slots")
+        if c.receive == "roles" and c.topology != "local":
+            raise ConfigError("receive=roles needs topology=local: the roles come from the environment's graph")
         if not 0.0 <= t.gamma <= 1.0:
             raise ConfigError(f"gamma must be in [0, 1], got {t.gamma}")
         for name in ("lr", "t_max", "workers", "envs_per_worker", "max_steps"):
@@ -163,8 +176,14 @@ def load_presets() -> dict[str, dict]:
     return tomllib.loads(text)
 
 
+# The row that configures an environment given by --env without a preset: values that learn
+# across the POC suite. It names no environment of its own, so it is not one of preset_names().
+GENERIC_PRESET = "generic"
+
+
 def preset_names() -> list[str]:
-    return list(load_presets())
+    """The presets that name their environment (Table 1's rows); not the generic row."""
+    return [name for name, row in load_presets().items() if "env" in row]
 
 
 # Keys of a preset row and where they go in the tree.
@@ -189,13 +208,23 @@ def preset_row(name: str) -> dict:
     return dict(presets[name])
 
 
-def config_from_preset(name: str, overrides: dict | None = None, paper: bool = False) -> Config:
+def config_from_preset(name: str | None, overrides: dict | None = None, paper: bool = False,
+                       env: str | None = None) -> Config:
     """The preset's config with ``overrides`` ({"train.lr": 1e-3, ...}) applied; not yet checked.
 
     ``paper=True`` replaces the trainer's values by Table 1's (the row's ``paper`` table).
+    ``env`` (a registry name or ``"package.module:factory"``) trains the preset's values on that
+    environment instead of the preset's own (whose ``env_kwargs`` are then dropped: they are that
+    environment's); ``name=None`` with an ``env`` is the generic row.
     """
+    if name is None and env is None:
+        raise ConfigError("give --preset NAME (`a3c2 presets`) or --env package.module:factory (or both)")
+    name = GENERIC_PRESET if name is None else name
     row = preset_row(name)
-    cfg = Config(preset=name, env=EnvConfig(name=row.pop("env"), kwargs=dict(row.pop("env_kwargs", {}))))
+    own_env, own_kwargs = row.pop("env", None), dict(row.pop("env_kwargs", {}))
+    if env is None and own_env is None:
+        raise ConfigError(f"preset {name!r} names no environment; give --env package.module:factory")
+    cfg = Config(preset=name, env=EnvConfig(name=own_env, kwargs=own_kwargs) if env is None else EnvConfig(name=env))
     if paper:
         row.update(row.get("paper", {}))
     for key, value in row.items():

@@ -33,7 +33,7 @@ class LossParts:
 def policy_logits(team: Team, channel: Channel, ro: Rollout) -> torch.Tensor:
     """Logits [T, B, J, A] of every step, recomputed through the channel from stored draws."""
     sent = team.messages(ro.send_obs)
-    rc = channel.receive(sent, ro.delivered, ro.noise, ro.jumbled)
+    rc = channel.receive(sent, ro.delivered, ro.noise, ro.jumbled, ro.roles)
     obs = ro.obs[:-1]
     if ro.hidden0 is None:
         return team.logits(obs, rc)[0]

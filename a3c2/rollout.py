@@ -26,7 +26,7 @@ class Rollout:
     send_obs: torch.Tensor  # [T, B, J, D]: observations whose messages arrive at steps 0..T-1
     delivered: torch.Tensor  # [T, B, Jr, Js]: delivery of the messages arriving at step t
     noise: torch.Tensor | None  # [T, B, Jr, Js, CC]
-    jumbled: torch.Tensor | None  # [T, B, Jr]
+    jumbled: torch.Tensor | None  # [T, B, Jr, Js]
     actions: torch.Tensor  # [T, B, J] int64
     rewards: torch.Tensor  # [T, B, J]
     ended: torch.Tensor  # [T, B, J] 1.0 where the agent's part ended at that step
@@ -36,6 +36,7 @@ class Rollout:
     episodes: list[dict] = field(default_factory=list)  # episodes that finished in this rollout
     messages_attempted: int = 0
     messages_lost: int = 0
+    roles: torch.Tensor | None = None  # [T, B, Jr, Js] int8 sender roles (receive=roles)
 
     @property
     def env_steps(self) -> int:
@@ -44,6 +45,18 @@ class Rollout:
     @property
     def agent_steps(self) -> int:
         return int(self.alive.sum().item())
+
+
+@dataclass
+class StepView:
+    """What the team does at one step, shown to an observer (``collect(on_step=...)``) just before
+    the environment steps; the environment's own state at this step is still in the VecEnv."""
+
+    t: int  # step index within the rollout
+    obs: np.ndarray  # [B, J, D]
+    alive: np.ndarray  # [B, J]
+    messages: np.ndarray  # [B, J, M]: what each agent sends at this step
+    actions: np.ndarray  # [B, J]
 
 
 def sample_actions(logits: torch.Tensor, generator: torch.Generator, greedy: bool = False) -> torch.Tensor:
@@ -60,13 +73,13 @@ class RolloutCollector:
     def __init__(self, cfg: Config, team: Team, vec, seed: int, greedy: bool = False):
         self.cfg, self.team, self.vec, self.greedy = cfg, team, vec, greedy
         self.cc = cfg.model.comm_channels
-        self.channel = Channel(cfg.channel, vec.num_agents, self.cc)
+        self.channel = Channel(cfg.channel, vec.num_agents, self.cc, vec.graph_roles)
         self.rng = np.random.default_rng(seed)
         self.gen = torch.Generator().manual_seed(seed)
         self.centralized = cfg.model.centralized_critic
         first = vec.reset(seed)
         b, j = vec.num_envs, vec.num_agents
-        self.obs, self.alive, self.graph = first.obs, first.alive, first.graph
+        self.obs, self.alive = first.obs, first.alive
         self.prev_send_obs = np.zeros_like(first.obs)
         self.prev_draws = silent_draws(b, j)
         self.hidden = torch.zeros(b, j, team.gru_size) if team.gru_size else None
@@ -79,7 +92,7 @@ class RolloutCollector:
         return np.broadcast_to(state[:, None, :], (*obs.shape[:2], state.shape[-1]))
 
     @torch.no_grad()
-    def collect(self, t_max: int) -> Rollout:
+    def collect(self, t_max: int, on_step=None) -> Rollout:
         vec, team = self.vec, self.team
         b, j, d = self.obs.shape
         obs_buf = np.zeros((t_max + 1, b, j, d), np.float32)
@@ -87,7 +100,8 @@ class RolloutCollector:
         send_buf = np.zeros((t_max, b, j, d), np.float32)
         deliv_buf = np.zeros((t_max, b, j, j), np.float32)
         noise_buf = np.zeros((t_max, b, j, j, self.cc), np.float32) if self.cfg.channel.noise > 0 and self.cc else None
-        jumble_buf = np.zeros((t_max, b, j), bool) if self.cfg.channel.p_jumble > 0 else None
+        jumble_buf = np.zeros((t_max, b, j, j), bool) if self.cfg.channel.p_jumble > 0 else None
+        roles_buf = np.zeros((t_max, b, j, j), np.int8) if self.cfg.channel.receive == "roles" else None
         act_buf = np.zeros((t_max, b, j), np.int64)
         rew_buf = np.zeros((t_max, b, j), np.float32)
         end_buf = np.zeros((t_max, b, j), np.float32)
@@ -97,7 +111,8 @@ class RolloutCollector:
         episodes, attempted, lost = [], 0, 0
 
         send_buf[0] = self.prev_send_obs
-        self._store_draws(0, self.prev_draws, deliv_buf, noise_buf, jumble_buf)
+        bufs = (deliv_buf, noise_buf, jumble_buf, roles_buf)
+        self._store_draws(0, self.prev_draws, *bufs)
         # The message arriving at step 0 is recomputed with the parameters this rollout acts with.
         rc = self._receive(team.messages(torch.from_numpy(self.prev_send_obs)), self.prev_draws)
         for t in range(t_max):
@@ -113,21 +128,25 @@ class RolloutCollector:
             logits, h = team.logits(o, rc, h)
             actions = sample_actions(logits, self.gen, self.greedy).numpy()
             actions = np.where(self.alive, actions, 0)
+            if on_step is not None:
+                on_step(StepView(t, self.obs, self.alive, sent.numpy(), actions))
             step = vec.step(actions)
             act_buf[t], rew_buf[t], end_buf[t] = actions, step.rewards, step.agent_done
-            draws = draw(self.cfg.channel, self.rng, self.cc, self.graph, self.alive, step.alive, ~step.done)
+            # Routed by the graph of the receiving step, as the paper's reference does: a car that
+            # has just reached an approach hears the crossing car it must now negotiate with.
+            draws = draw(self.cfg.channel, self.rng, self.cc, step.graph, self.alive, step.alive, ~step.done)
             attempted += draws.attempted
             lost += draws.lost
             if t + 1 < t_max:
                 send_buf[t + 1] = self.obs
-                self._store_draws(t + 1, draws, deliv_buf, noise_buf, jumble_buf)
+                self._store_draws(t + 1, draws, *bufs)
             else:
                 self.prev_send_obs, self.prev_draws = self.obs, draws
             rc = self._receive(sent, draws)
             if self.hidden is not None:
                 self.hidden = h
                 self.keep = (self.alive & step.alive & ~step.done[:, None]).astype(np.float32)
-            self.obs, self.alive, self.graph = step.obs, step.alive, step.graph
+            self.obs, self.alive = step.obs, step.alive
             episodes += step.episodes
         obs_buf[t_max] = self.obs
         critic_buf[t_max] = self._critic_input(self.obs)
@@ -139,18 +158,22 @@ class RolloutCollector:
             actions=as_t(act_buf), rewards=as_t(rew_buf), ended=as_t(end_buf), alive=as_t(alive_buf),
             keep_hidden=as_t(keep_buf) if keep_buf is not None else None, hidden0=hidden0,
             episodes=episodes, messages_attempted=attempted, messages_lost=lost,
+            roles=as_t(roles_buf) if roles_buf is not None else None,
         )
 
     def _receive(self, sent: torch.Tensor, draws: ChannelDraws) -> torch.Tensor:
         return self.channel.receive(
             sent, torch.from_numpy(draws.delivered),
             torch.from_numpy(draws.noise) if draws.noise is not None else None,
-            torch.from_numpy(draws.jumbled) if draws.jumbled is not None else None)
+            torch.from_numpy(draws.jumbled) if draws.jumbled is not None else None,
+            torch.from_numpy(draws.roles) if draws.roles is not None else None)
 
     @staticmethod
-    def _store_draws(t, draws: ChannelDraws, deliv_buf, noise_buf, jumble_buf) -> None:
+    def _store_draws(t, draws: ChannelDraws, deliv_buf, noise_buf, jumble_buf, roles_buf) -> None:
         deliv_buf[t] = draws.delivered
         if noise_buf is not None and draws.noise is not None:
             noise_buf[t] = draws.noise
         if jumble_buf is not None and draws.jumbled is not None:
             jumble_buf[t] = draws.jumbled
+        if roles_buf is not None and draws.roles is not None:
+            roles_buf[t] = draws.roles

@@ -15,7 +15,8 @@ from a3c2.config import Config
 from a3c2.networks import GroupNets, GroupSpec
 
 
-def group_specs(cfg: Config, num_agents: int, roles, obs_dims, num_actions, state_dim: int) -> list[GroupSpec]:
+def group_specs(cfg: Config, num_agents: int, roles, obs_dims, num_actions, state_dim: int,
+                graph_roles: int = 0) -> list[GroupSpec]:
     """Groups by role (agents of a role share networks) or one per agent."""
     if cfg.model.sharing == "agent":
         keys = [f"agent{j}" for j in range(num_agents)]
@@ -33,7 +34,7 @@ def group_specs(cfg: Config, num_agents: int, roles, obs_dims, num_actions, stat
         specs.append(GroupSpec(
             name=key, agents=members, obs_dim=obs_dim, num_actions=acts.pop(),
             critic_dim=state_dim if cfg.model.centralized_critic else obs_dim,
-            rc_dim=rc_dim(cfg.channel, num_agents, cc), message_dim=message_dim(cfg.channel, num_agents, cc),
+            rc_dim=rc_dim(cfg.channel, num_agents, cc, graph_roles), message_dim=message_dim(cfg.channel, num_agents, cc),
         ))
     return specs
 

@@ -13,8 +13,8 @@ import json
 import shutil
 from pathlib import Path
 
-from a3c2.cli.evaluate import evaluate
-from a3c2.cli.train import prepare_run_dir, run_in_process
+from a3c2.evaluation import evaluate
+from a3c2.cli.local_training import prepare_run_dir, run_in_process
 from a3c2.config import config_from_preset
 from a3c2.trained_team import load_run, team_from_run
 

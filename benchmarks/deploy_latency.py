@@ -21,7 +21,7 @@ from pathlib import Path
 
 import torch
 
-from a3c2.cli.train import prepare_run_dir, run_in_process
+from a3c2.cli.local_training import prepare_run_dir, run_in_process
 from a3c2.config import config_from_preset
 from a3c2.trained_team import load_run
 from deploy.launch import Deployment, LaunchOptions

@@ -34,6 +34,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
+from a3c2.policy_bounds import policy_episodes  # noqa: E402
 
 MEMORY_PROBE = """
 import sys, numpy as np, envs
@@ -52,33 +53,18 @@ print(base, now, peak)
 """
 
 
-def random_episodes(name: str, backend: str | None, episodes: int, num_envs: int = 16, seed: int = 0,
-                    **kwargs) -> list[dict]:
-    """The records of ``episodes`` uniformly random episodes; every copy contributes equally."""
-    vec = envs.make_vec(name, num_envs, seed=seed, backend=backend, **kwargs)
-    per_copy = -(-episodes // num_envs)
-    rng = np.random.default_rng(seed)
-    limits = np.asarray(vec.num_actions)
-    done: dict[int, list] = {b: [] for b in range(num_envs)}
-    vec.reset()
-    while any(len(v) < per_copy for v in done.values()):
-        for ep in vec.step((rng.random((num_envs, vec.num_agents)) * limits).astype(np.int64)).episodes:
-            if len(done[ep["env"]]) < per_copy:
-                done[ep["env"]].append(ep)
-    vec.close()
-    return [e for b in done for e in done[b]][:episodes]
-
-
 def random_policy(name: str, backend: str, episodes: int, num_envs: int = 16, seed: int = 0) -> dict:
-    eps = random_episodes(name, backend, episodes, num_envs, seed)
+    eps = policy_episodes(name, "random", episodes, seed, num_envs, backend)
     returns = np.array([e["return"] for e in eps])
     lengths = np.array([e["length"] for e in eps])
     return {"episodes": len(eps), "return_mean": float(returns.mean()), "return_std": float(returns.std()),
             "length_mean": float(lengths.mean()), "length_std": float(lengths.std())}
 
 
-def steps_per_second(name: str, backend: str, num_envs: int, seconds: float = 1.0, repeats: int = 5) -> float:
-    vec = envs.make_vec(name, num_envs, seed=0, backend=backend)
+def steps_per_second(name: str, backend: str | None, num_envs: int, seconds: float = 1.0, repeats: int = 5,
+                     **kwargs) -> float:
+    """Env steps (copies x lockstep steps) per CPU second under uniformly random actions (median)."""
+    vec = envs.make_vec(name, num_envs, seed=0, backend=backend, **kwargs)
     vec.reset()
     rng = np.random.default_rng(0)
     limits = np.asarray(vec.num_actions)

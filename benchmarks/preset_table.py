@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from a3c2.config import config_from_preset, preset_names
-from env_throughput import random_episodes  # benchmarks/, this script's folder
+from a3c2.policy_bounds import measure
 
 A3C2 = [sys.executable, "-m", "a3c2"]
 # The metric each preset is judged by beside the return (None: the return alone).
@@ -55,11 +55,9 @@ def evaluate(run_dir: Path, episodes: int) -> dict:
 def random_policy(preset: str, episodes: int, seed: int = 99) -> dict:
     """Uniform random actions on the preset's env, with eval's episode-fair counting."""
     cfg = config_from_preset(preset)
-    finished = random_episodes(cfg.env.name, None, episodes, seed=seed, **cfg.env.kwargs)
+    result = measure(cfg.env.name, "random", episodes, seed, **cfg.env.kwargs)
     metric = KEY_METRIC[preset]
-    values = [ep[metric[4:]] for ep in finished if metric[4:] in ep]
-    return {"return_mean": float(np.mean([ep["return"] for ep in finished])),
-            metric: float(np.nanmean(values)) if values else float("nan")}
+    return {"return_mean": result["return_mean"], metric: result.get(metric, float("nan"))}
 
 
 def row(preset: str, results: list[dict], rand: dict) -> str:

@@ -2,8 +2,8 @@
 
 Given the observation of step t and the messages that arrived for step t - 1, it builds the
 actor's received-communication input through ``a3c2.channel`` exactly as training does:
-``draw`` decides topology (from the world's account of step t - 1: who was in the team, whom
-the environment let this agent hear), the injected loss, noise and jumble; a message that did
+``draw`` decides topology (from the world's account: who was in the team at step t - 1, and
+whom the environment lets this agent hear at step t, the receiving step), the injected loss, noise and jumble; a message that did
 not arrive (lost by the network, late, stale, malformed, or its sender's node is gone) is one
 more dropped message on top of the injected loss; ``Channel.receive`` then maps what was
 delivered to slots or an aggregate, with rc_initial for everything missing. The agent then
@@ -36,7 +36,7 @@ class ChannelCounters:
     delivered: int = 0
     lost_injected: int = 0  # dropped by the injected P_loss
     lost_real: int = 0  # not dropped by P_loss, yet not there in time (network, timing, dead node)
-    jumbled: int = 0  # steps at which it got the jumbled sum of what it received
+    jumbled: int = 0  # delivered messages replaced by the jumbled sum of what it received
     stale: int = 0  # a sender's newest message was for another step when this one was needed
     malformed_msg: int = 0
     malformed_obs: int = 0
@@ -74,7 +74,7 @@ class AgentCore:
         self.cfg, self.team, self.agent, self.policy, self.greedy = cfg, team, agent, policy, greedy
         self.num_agents = len(team.agents)
         self.cc = cfg.model.comm_channels
-        self.channel = Channel(cfg.channel, self.num_agents, self.cc)
+        self.channel = Channel(cfg.channel, self.num_agents, self.cc, team.graph_roles)
         self.rng = np.random.default_rng(seed)
         self.gen = torch.Generator().manual_seed(seed)
         self.counters = ChannelCounters()
@@ -132,7 +132,7 @@ class AgentCore:
     def _graph(self, o: Observation) -> np.ndarray | None:
         if o.prev_hears is None:
             return None
-        g = np.zeros((1, self.num_agents, self.num_agents), bool)
+        g = np.zeros((1, self.num_agents, self.num_agents), np.uint8)
         g[0, self.agent] = o.prev_hears
         return g
 
@@ -162,12 +162,13 @@ class AgentCore:
         c.lost_injected += draws.lost
         c.lost_real += int((injected & ~arrived).sum())
         c.delivered += int(delivered[0, r].sum())
-        if draws.jumbled is not None and draws.jumbled[0, r] and delivered[0, r].any():
-            c.jumbled += 1
+        if draws.jumbled is not None:
+            c.jumbled += int((draws.jumbled[0, r] & (delivered[0, r] > 0)).sum())
         as_t = torch.from_numpy
         rc = self.channel.receive(
             as_t(sent), as_t(delivered), as_t(draws.noise) if draws.noise is not None else None,
-            as_t(draws.jumbled) if draws.jumbled is not None else None)
+            as_t(draws.jumbled) if draws.jumbled is not None else None,
+            as_t(draws.roles) if draws.roles is not None else None)
         return rc[0, r]
 
     def _hidden_for(self, o: Observation) -> torch.Tensor | None:

@@ -4,7 +4,8 @@ schema, kind and run; arrays as dtype/shape/bytes), and their validation.
 | key                   | kind            | fields                                                       |
 |-----------------------|-----------------|--------------------------------------------------------------|
 | ``deploy/obs/<a>``    | ``deploy_obs``  | agent, episode, step, ended, obs [D] float32, prev_senders,  |
-|                       |                 | prev_hears (or nil), prev_acted ([J] bool each), sent_ns     |
+|                       |                 | prev_hears ([J] uint8, or nil), prev_acted ([J] bool each),   |
+|                       |                 | sent_ns                                                      |
 | ``deploy/act/<a>``    | ``deploy_act``  | agent, episode, step, action, sent_ns                        |
 | ``deploy/act/<a>``    | ``deploy_report`` | agent, counters (str -> int), latency_us [N] float32,      |
 |                       |                 | faults (p_loss, noise, p_jumble: floats)                     |
@@ -12,8 +13,9 @@ schema, kind and run; arrays as dtype/shape/bytes), and their validation.
 
 ``prev_*`` describe the step before ``step`` (the one whose messages arrive now): who was in the
 team and sent (``prev_senders``, all false at an episode's first step, since nothing crosses an
-episode boundary), whom this agent heard by the environment's communication graph
-(``prev_hears``; nil where the environment does not restrict hearing) and whose action reached
+episode boundary), whom this agent hears by the environment's communication graph at ``step``,
+the receiving step (``prev_hears``: 0 not heard, else 1 or the sender's role 1..R where the
+environment names roles; nil where it does not restrict hearing) and whose action reached
 the world in time (``prev_acted``: the senders worth waiting for). ``ended`` tells an agent its
 part of the episode is over (no action is expected). ``sent_ns`` is the sender's wall clock
 (``time.time_ns``): on one machine, receive time minus it is the message latency.
@@ -50,7 +52,7 @@ class Observation:
     ended: bool
     obs: np.ndarray
     prev_senders: np.ndarray  # [J] bool
-    prev_hears: np.ndarray | None  # [J] bool, None: the environment lets everyone hear everyone
+    prev_hears: np.ndarray | None  # [J] uint8 (0: not heard), None: the environment lets everyone hear everyone
     prev_acted: np.ndarray  # [J] bool
     sent_ns: int
 
@@ -90,7 +92,7 @@ def encode_observation(run: str, team: TeamLayout, o: Observation) -> bytes:
         "agent": team.agents[o.agent], "episode": o.episode, "step": o.step, "ended": o.ended,
         "obs": encode_array(np.asarray(o.obs, np.float32)),
         "prev_senders": encode_array(np.asarray(o.prev_senders, bool)),
-        "prev_hears": None if o.prev_hears is None else encode_array(np.asarray(o.prev_hears, bool)),
+        "prev_hears": None if o.prev_hears is None else encode_array(np.asarray(o.prev_hears, np.uint8)),
         "prev_acted": encode_array(np.asarray(o.prev_acted, bool)), "sent_ns": o.sent_ns,
     })
 
@@ -138,7 +140,7 @@ def decode_observation(data: bytes, run: str, team: TeamLayout, expected_agent: 
         agent=agent, episode=_count(m, "episode"), step=_count(m, "step"), ended=_flag(m, "ended"),
         obs=_finite_floats(m, "obs", (team.obs_dims[agent],)),
         prev_senders=_bools(m, "prev_senders", j),
-        prev_hears=None if hears is None else _bools(m, "prev_hears", j),
+        prev_hears=None if hears is None else _roles(m, "prev_hears", j, max(team.graph_roles, 1)),
         prev_acted=_bools(m, "prev_acted", j), sent_ns=_count(m, "sent_ns"))
 
 
@@ -214,6 +216,15 @@ def _finite_floats(m: dict, name: str, shape: tuple[int, ...]) -> np.ndarray:
         raise WireError("bad_shape", f"{name} is {a.dtype}{list(a.shape)}, expected float32{list(shape)}")
     if not np.isfinite(a).all():
         raise WireError("not_finite", f"{name} holds NaN or Inf")
+    return a
+
+
+def _roles(m: dict, name: str, j: int, most: int) -> np.ndarray:
+    a = _array(m, name)
+    if a.dtype != np.uint8 or a.shape != (j,):
+        raise WireError("bad_shape", f"{name} is {a.dtype}{list(a.shape)}, expected uint8[{j}]")
+    if a.max(initial=0) > most:
+        raise WireError("bad_value", f"{name} holds a role outside 0..{most}")
     return a
 
 

@@ -42,7 +42,8 @@ class AgentPolicy:
 
 
 def group_of(cfg: Config, shape: EnvShape, agent: int) -> GroupSpec:
-    specs = group_specs(cfg, shape.num_agents, shape.roles, shape.obs_dims, shape.num_actions, shape.state_dim)
+    specs = group_specs(cfg, shape.num_agents, shape.roles, shape.obs_dims, shape.num_actions, shape.state_dim,
+                        shape.graph_roles)
     return next(s for s in specs if agent in s.agents)
 
 

@@ -46,7 +46,7 @@ def channel_summary(cfg: Config, reports: dict) -> dict:
         "messages_delivered": total.get("delivered", 0),
         "messages_lost_injected": total.get("lost_injected", 0), "messages_lost_real": total.get("lost_real", 0),
         "delivered_fraction": total.get("delivered", 0) / attempted if attempted else math.nan,
-        "receivers_jumbled": total.get("jumbled", 0), "messages_stale": total.get("stale", 0),
+        "messages_jumbled": total.get("jumbled", 0), "messages_stale": total.get("stale", 0),
         "messages_malformed": total.get("malformed_msg", 0), "observations_malformed": total.get("malformed_obs", 0),
         "latency_ms_median": percentile(latency, 50) / 1000.0, "latency_ms_p99": percentile(latency, 99) / 1000.0,
         "latency_samples": int(latency.size),
@@ -97,7 +97,7 @@ def describe(result: dict) -> list[str]:
     lines += [
         f"  messages: {c['messages_sent']} sent, {c['messages_attempted']} to deliver, {c['messages_delivered']} "
         f"delivered ({c['delivered_fraction']:.3f}), lost {c['messages_lost_injected']} injected + "
-        f"{c['messages_lost_real']} real, {c['receivers_jumbled']} jumbled, {c['messages_malformed']} malformed",
+        f"{c['messages_lost_real']} real, {c['messages_jumbled']} jumbled, {c['messages_malformed']} malformed",
         f"  message latency: median {c['latency_ms_median']:.3f} ms, p99 {c['latency_ms_p99']:.3f} ms "
         f"({c['latency_samples']} messages)",
         f"  actions: {a['received']} in time, {a['missed_deadline']} missed the deadline, "

@@ -20,6 +20,7 @@ class TeamLayout:
     obs_dims: tuple[int, ...]
     num_actions: tuple[int, ...]
     message_dim: int
+    graph_roles: int = 0  # neighbour roles the environment's graph names (0: none)
 
     def index(self, name) -> int:
         """The index of an agent named in a payload; any other value is a WireError."""
@@ -43,6 +44,7 @@ def layout_of(env, cfg: Config) -> TeamLayout:
         obs_dims=tuple(int(np.prod(env.observation_space(a).shape)) for a in agents),
         num_actions=tuple(int(env.action_space(a).n) for a in agents),
         message_dim=message_dim(cfg.channel, len(agents), cfg.model.comm_channels),
+        graph_roles=int(getattr(env, "graph_roles", 0)),
     )
 
 

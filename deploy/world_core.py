@@ -56,12 +56,12 @@ class _Previous:
     """The world's account of the step just taken, told to the agents at the next one."""
 
     senders: np.ndarray
-    hears: np.ndarray | None  # [J, J] hears[receiver, sender]
+    hears: np.ndarray | None  # [J, J] uint8 hears[receiver, sender] at the step that follows (0: not)
     acted: np.ndarray
 
     @classmethod
     def silent(cls, j: int, restricted: bool) -> "_Previous":
-        return cls(np.zeros(j, bool), np.zeros((j, j), bool) if restricted else None, np.zeros(j, bool))
+        return cls(np.zeros(j, bool), np.zeros((j, j), np.uint8) if restricted else None, np.zeros(j, bool))
 
 
 @dataclass
@@ -122,13 +122,14 @@ class WorldCore:
         live = self.live()
         senders = np.zeros(self.num_agents, bool)
         senders[live] = True
-        hears = self._hearing() if self.restricted else None
         chosen = {j: self._action_or_default(j, actions, with_node) for j in live}
         acted = np.zeros(self.num_agents, bool)
         acted[[j for j in live if j in actions]] = True
         before = [self.team.agents[j] for j in live]
         obs, rewards, terms, truncs, infos = self.env.step({self.team.agents[j]: a for j, a in chosen.items()})
         self._book(rewards)
+        # The messages of this step are routed by the graph of the next one, the receiving step.
+        hears = self._hearing() if self.restricted else None
         self.t += 1
         self.counters.steps += 1
         over = not self.env.agents
@@ -157,11 +158,17 @@ class WorldCore:
         return int(self.miss_action)
 
     def _hearing(self) -> np.ndarray:
-        g = np.zeros((self.num_agents, self.num_agents), bool)
+        """[J, J] uint8: 1 where the receiver hears the sender, or the sender's role + 1."""
+        g = np.zeros((self.num_agents, self.num_agents), np.uint8)
+        index = self.team.agents.index
+        if self.team.graph_roles:
+            for receiver, senders in self.env.communication_roles().items():
+                for s, role in senders.items():
+                    g[index(receiver), index(s)] = role + 1
+            return g
         for receiver, senders in self.env.communication_graph().items():
-            r = self.team.agents.index(receiver)
             for s in senders:
-                g[r, self.team.agents.index(s)] = True
+                g[index(receiver), index(s)] = 1
         return g
 
     def _book(self, rewards: dict) -> None:

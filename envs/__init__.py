@@ -8,15 +8,20 @@ four MPE environments, the adapter over mpe2 that the native ports are tested ag
 a native port does not implement (``envs.core.UnsupportedArguments``: partial observability, a
 custom prey policy, ...) make the default build the mpe2 backend instead; ``backend="native"``
 refuses them.
+
+A name ``"package.module:factory"`` is any PettingZoo ParallelEnv that ``factory(**kw)`` returns,
+checked once and vectorized by the generic ``ParallelVecEnv`` (``envs.imported``).
 """
 
 from __future__ import annotations
 
+from envs import imported
 from envs.core import CoreParallelEnv, UnsupportedArguments
+from envs.imported import EnvSpecError
 from envs.registry import ENTRIES, MPE2, NATIVE, UnknownEnvError, entry
 from envs.vector import NativeVecEnv, ParallelVecEnv, VecEnv, VecStep
 
-__all__ = ["make", "make_vec", "names", "UnknownEnvError", "VecEnv", "VecStep"]
+__all__ = ["make", "make_vec", "names", "EnvSpecError", "UnknownEnvError", "VecEnv", "VecStep"]
 
 
 def names() -> list[str]:
@@ -35,13 +40,24 @@ def _core(e, backend: str | None, num_envs: int, kwargs: dict):
         return None
 
 
+def _no_backend(name: str, backend: str | None) -> None:
+    if backend not in (None, NATIVE):
+        raise ValueError(f"{name}: an environment named by import path has no backend {backend!r}")
+
+
 def make(name: str, backend: str | None = None, **kwargs):
+    if imported.is_import_path(name):
+        _no_backend(name, backend)
+        return imported.make(name, **kwargs)
     e = entry(name)
     core = _core(e, backend, 1, kwargs)
     return CoreParallelEnv(core) if core is not None else e.load_mpe2()(**kwargs)
 
 
 def make_vec(name: str, num_envs: int, seed: int | None = None, backend: str | None = None, **kwargs) -> VecEnv:
+    if imported.is_import_path(name):
+        _no_backend(name, backend)
+        return imported.make_vec(name, num_envs, seed=seed, **kwargs)
     e = entry(name)
     core = _core(e, backend, num_envs, kwargs)
     if core is not None:

@@ -17,6 +17,8 @@ builds the reference backend instead, unless the native one was asked for by nam
 
 from __future__ import annotations
 
+import copy
+
 import functools
 from dataclasses import dataclass
 
@@ -58,6 +60,7 @@ class BatchedCore:
     obs_low: float = -np.inf
     obs_high: float = np.inf
     has_graph: bool = False  # True where hearing is restricted (a per-step communication graph)
+    graph_roles: int = 0  # R > 0 where the graph names each neighbour's role (values 1..R)
     shared_reward: bool = False  # every agent receives the same team reward (counted once)
 
     def __init__(self, num_envs: int):
@@ -100,8 +103,18 @@ class BatchedCore:
 
     # --- optional -----------------------------------------------------------------------
     def graph(self) -> np.ndarray | None:
-        """[B, J, J] bool, hears[b, receiver, sender] for the current step; None = everyone."""
+        """[B, J, J] hears[b, receiver, sender] for the current step, nonzero where the receiver
+        hears the sender (bool, or the sender's role 1..R where ``graph_roles``); None = everyone."""
         return None
+
+    def copied(self) -> "BatchedCore":
+        """A copy whose state arrays are its own, so stepping either leaves the other as it was
+        (for look-ahead and for pictures of a step); other attributes, generators included, are shared."""
+        twin = copy.copy(self)
+        for name, value in vars(self).items():
+            if isinstance(value, np.ndarray):
+                setattr(twin, name, value.copy())
+        return twin
 
     def episode_metrics(self, b: int) -> dict:
         """Environment-specific metrics of copy b's episode, read when it has just ended."""
@@ -194,6 +207,19 @@ class CoreParallelEnv(ParallelEnv):
     def episode_metrics(self) -> dict:
         """The current episode's metrics (the one just finished, after its last step)."""
         return self.core.episode_metrics(0)
+
+    @property
+    def graph_roles(self) -> int:
+        return int(self.core.graph_roles)
+
+    def communication_roles(self) -> dict[str, dict[str, int]]:
+        """For each live agent, the agents it hears at the current step and each one's role
+        (0..R-1: for traffic the car before, the car after, the crossing car)."""
+        graph = self.core.graph()
+        g = graph[0]
+        live = self.agents
+        return {a: {b: int(g[self._index[a], self._index[b]]) - 1 for b in live
+                    if b != a and g[self._index[a], self._index[b]]} for a in live}
 
     def communication_graph(self) -> dict[str, list[str]]:
         """For each live agent, the agents it hears at the current step."""

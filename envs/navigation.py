@@ -4,7 +4,9 @@
 | actions | Discrete(5): up, down, right, left, stay |
 | observation | own (x, y), then every beacon's (x, y) |
 | reward | team reward, at the last step only: sum over beacons of (size/2 - d)/(size/2), d the plain
-  (unwrapped) Manhattan distance to the closest agent; a far beacon gives a negative term |
+  (unwrapped) Manhattan distance to the closest agent, capped at ``size`` as in the reference
+  (its search for the closest agent starts at the map size), so a term is in [-1, 1];
+  ``floor=False`` drops the cap (a far beacon's term then goes down to about -2.7) |
 | end | t >= 2*size (t = steps before this one: 31 steps at size 15) or every beacon covered |
 Beacons occupy distinct cells; agents start on distinct cells that hold no beacon.
 """
@@ -23,7 +25,7 @@ class NavigationCore(BatchedCore):
     shared_reward = True
 
     def __init__(self, num_envs: int = 1, num_agents: int = 2, num_beacons: int | None = None,
-                 size: int = 15, step_limit: int | None = None):
+                 size: int = 15, step_limit: int | None = None, floor: bool = True):
         super().__init__(num_envs)
         num_beacons = num_agents if num_beacons is None else num_beacons
         if num_agents < 1 or num_beacons < 1 or num_agents + num_beacons > size * size:
@@ -31,6 +33,7 @@ class NavigationCore(BatchedCore):
         self.num_agents, self.num_beacons, self.size = num_agents, num_beacons, size
         self.step_limit = 2 * size if step_limit is None else step_limit
         self.half = size / 2
+        self.floor = floor
         self.obs_dims = (2 + 2 * num_beacons,) * num_agents
         self.num_actions = (NUM_MOVES,) * num_agents
         self.roles = ("agent",) * num_agents
@@ -71,6 +74,8 @@ class NavigationCore(BatchedCore):
         d = self.closest_distances()
         covered = (d == 0).all(axis=1)
         done = (self.t >= self.step_limit) | covered
+        if self.floor:
+            d = np.minimum(d, self.size)
         team = ((self.half - d) / self.half).sum(axis=1).astype(np.float32)
         team = np.where(done, team, np.float32(0.0))
         self.last_reward = team

@@ -7,15 +7,17 @@
   centre), flattened as ``[channel, dx, dy]`` with dx, dy = -view//2 .. view//2; then its own
   centred coordinates ((x - size//2) / (size//2), (y - size//2) / (size//2)) in [-1, 1] |
 | reward | team reward, the same for every predator: -0.1 per step, +1 per prey captured, -0.5 per
-  collision (a cell holding two or more predators after they move) |
+  predator respawned by a collision (a cell holding two or more predators after they move) |
 | end | every prey captured (terminated), or ``step_limit`` steps (default 100; truncated) |
 
 One step, in order:
 1. predators move (toroidal);
 2. capture: every prey on a predator's cell is removed (+1 each);
-3. collisions: each cell with two or more predators costs -0.5 once, and every predator on it is
-   respawned, one after the other by index, on a uniformly drawn cell holding no predator
-   and no prey (the cells they left count as taken, so they never meet again there);
+3. collisions, ``collision_rule="reference"`` (the reference simulator's): on a cell holding k >= 2
+   predators, the first k - 1 by index are respawned and each costs -0.5; the last stays.
+   ``"all"``: the cell costs -0.5 once and every predator on it is respawned. A respawn is one
+   predator after the other by index, on a uniformly drawn cell holding no predator and no prey
+   (the cells they left count as taken, so they never meet again there);
 4. every prey left steps one cell away from its closest predator (toroidal Manhattan distance;
    equally close predators are told apart at random). Like the reference simulator it steps on
    the axis where it is closer to that predator (both raise the distance by one; this one also
@@ -45,7 +47,7 @@ class PursuitCore(BatchedCore):
     shared_reward = True
 
     def __init__(self, num_envs: int = 1, num_agents: int = 4, num_prey: int = 4, size: int = 17,
-                 view: int = 5, step_limit: int = 100):
+                 view: int = 5, step_limit: int = 100, collision_rule: str = "reference"):
         super().__init__(num_envs)
         # A respawn needs a free cell even while the crowded cells still count as taken.
         if num_agents < 1 or num_prey < 1 or 2 * num_agents + num_prey > size * size:
@@ -54,6 +56,9 @@ class PursuitCore(BatchedCore):
             raise ValueError(f"pursuit needs an odd view between 1 and size={size}, got {view}")
         if step_limit < 1:
             raise ValueError(f"pursuit needs step_limit >= 1, got {step_limit}")
+        if collision_rule not in ("reference", "all"):
+            raise ValueError(f"pursuit collision_rule must be 'reference' or 'all', got {collision_rule!r}")
+        self.collision_rule = collision_rule
         self.num_agents, self.num_prey, self.size, self.view = num_agents, num_prey, size, view
         self.step_limit = step_limit
         self.half = max(size // 2, 1)
@@ -153,6 +158,17 @@ class PursuitCore(BatchedCore):
             positions[rows, n, 1] = cell // self.size
             occ[rows, cell] = True
 
+    def _collisions(self, same: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(predators to respawn [B, J], collisions counted [B]) from ``same`` [B, J, J]: who
+        shares a cell with whom. The reference walks the predators by index and moves each one
+        that still has a cellmate, which leaves the last of a cell where it is."""
+        if self.collision_rule == "reference":
+            respawned = np.triu(same, k=1).any(axis=2)  # a higher-index cellmate stays behind
+            return respawned, respawned.sum(axis=1)
+        collided = same.any(axis=2)
+        first_on_cell = collided & ~np.tril(same, k=-1).any(axis=2)  # one collision per crowded cell
+        return collided, first_on_cell.sum(axis=1)
+
     def _flee(self, draws: np.ndarray) -> None:
         s = self.size
         delta = (self.prey[:, :, None, :] - self.pred[:, None, :, :] + s // 2) % s - s // 2  # [B, P, J, 2]
@@ -181,12 +197,9 @@ class PursuitCore(BatchedCore):
 
         same = (self.pred[:, :, None, :] == self.pred[:, None, :, :]).all(-1)  # [B, J, J]
         same &= ~np.eye(self.num_agents, dtype=bool)
-        collided = same.any(axis=2)
-        # One collision per crowded cell: count the predators with no lower-index cellmate.
-        first_on_cell = collided & ~np.tril(same, k=-1).any(axis=2)
-        crashes = first_on_cell.sum(axis=1)
-        if collided.any():
-            self._respawn(collided, self.pred, draws[:, self._cols["pred_cell"]], self._occupied())
+        respawned, crashes = self._collisions(same)
+        if respawned.any():
+            self._respawn(respawned, self.pred, draws[:, self._cols["pred_cell"]], self._occupied())
 
         self._flee(draws)
         caught += self._capture()

@@ -79,4 +79,5 @@ def entry(name: str) -> EnvEntry:
     try:
         return ENTRIES[name]
     except KeyError:
-        raise UnknownEnvError(f"unknown environment {name!r}; known: {', '.join(ENTRIES)}") from None
+        raise UnknownEnvError(f"unknown environment {name!r}; known: {', '.join(ENTRIES)} "
+                              "(or any PettingZoo ParallelEnv as 'package.module:factory')") from None

@@ -46,7 +46,12 @@ Observation of a car: on an approach, before = the cell behind it, after = its d
 its current turn choice, crossing = the approach of the crossing road at the same intersection;
 on an exit cell, before = the approach behind the intersection, after = the next cell, crossing =
 no (-1); on any other cell (road_size > 3) before and after are the cells behind and ahead.
-``graph()``: a car hears exactly the team cars on those three cells.
+``graph()``: a car hears exactly the team cars on those three cells, each by its role (1 the car
+before, 2 the car after, 3 the crossing car: ``graph_roles`` = 3), so that a receiver can keep
+one input slot per role as the reference's cars do.
+``return_reference`` (an episode metric): the return as the reference simulator sums it, which
+also pays +0.1 per step to every car waiting in front of the map or already gone; the paper's
+Traffic curves are on this scale (a random policy: about -680 against -850 for ``return``).
 ``state()``: per car (x, y, heading 0 east / 1 south, status 0 waiting / 1 driving / 2 left, turn
 choice +-1), then the steps taken.
 """
@@ -67,6 +72,7 @@ class TrafficCore(BatchedCore):
     name = "traffic"
     obs_low, obs_high = -1.0, 1.0
     has_graph = True
+    graph_roles = 3  # before, after, crossing
 
     def __init__(self, num_envs: int = 1, num_agents: int = 40, intersections: int = 6, road_size: int = 3,
                  frequency: float = 0.5, step_limit: int = 500):
@@ -107,6 +113,7 @@ class TrafficCore(BatchedCore):
         self.stops = np.zeros(b, np.int64)
         self.exited = np.zeros(b, np.int64)
         self.travel = np.zeros(b, np.int64)
+        self.reference_return = np.zeros(b, np.float64)
         # Car index + 1 per cell (x * (G + 2) + y), 0 if empty; two spare rows and columns
         # hold the off-map destinations of the last cells, which are always empty.
         self.occ = np.zeros((b, (self.grid + 2) ** 2), np.int64)
@@ -135,7 +142,7 @@ class TrafficCore(BatchedCore):
         self.passes[idx] = 0
         self.t[idx] = 0
         self.joined_at[idx] = 0
-        for counter in (self.crashes, self.collisions, self.stops, self.exited, self.travel):
+        for counter in (self.crashes, self.collisions, self.stops, self.exited, self.travel, self.reference_return):
             counter[idx] = 0
         rows = np.zeros(self.num_envs, bool)
         rows[idx] = True
@@ -199,8 +206,8 @@ class TrafficCore(BatchedCore):
         sender = np.where(nb > 0, nb - 1, j)
         alive = np.concatenate([self.alive(), np.zeros((self.num_envs, 1), bool)], axis=1)
         sender = np.where(alive[self._b[..., None], sender], sender, j)
-        hears = np.zeros((self.num_envs, j, j + 1), bool)
-        hears[self._b[..., None], self._j[..., None], sender] = True
+        hears = np.zeros((self.num_envs, j, j + 1), np.int8)
+        hears[self._b[..., None], self._j[..., None], sender] = np.arange(1, 4, dtype=np.int8)
         return hears[..., :j]
 
     # --- dynamics -----------------------------------------------------------------------
@@ -259,6 +266,7 @@ class TrafficCore(BatchedCore):
         self.stops += stopped.sum(1)
         self.exited += left.sum(1)
         self.travel += np.where(left, self.t[:, None] - self.joined_at, 0).sum(1)
+        self.reference_return += rewards.sum(1) + 0.1 * (~driving).sum(1)
 
         terminated = (self.status == LEFT).all(1)
         truncated = ~terminated & (self.t >= self.step_limit)
@@ -326,4 +334,5 @@ class TrafficCore(BatchedCore):
             "stops": int(self.stops[b]),
             "cars_exited": exited,
             "mean_steps_to_exit": float(self.travel[b]) / exited if exited else float("nan"),
+            "return_reference": float(self.reference_return[b]),
         }

@@ -26,7 +26,8 @@ class VecStep:
     done: np.ndarray  # [B] bool, the copy's episode ended at this step (and the copy was reset)
     truncated: np.ndarray  # [B] bool, the episode ended by its time limit
     alive: np.ndarray  # [B, J] bool, agents present in ``obs`` (they act next)
-    graph: np.ndarray | None  # [B, J, J] bool hears[receiver, sender] for ``obs``; None = all hear all
+    graph: np.ndarray | None  # [B, J, J] hears[receiver, sender] for ``obs`` (nonzero: hears; the role
+    # 1..R where the env names roles); None = all hear all
     episodes: list[dict] = field(default_factory=list)  # one record per episode finished at this step
 
 
@@ -41,6 +42,7 @@ class VecEnv:
     roles: tuple[str, ...]  # agents with the same role may share networks
     state_dim: int
     has_graph: bool
+    graph_roles: int  # R > 0 where the graph names neighbour roles
     shared_reward: bool  # the episode return counts a team reward once, not once per agent
     agent_names: list[str]
 
@@ -98,6 +100,7 @@ class NativeVecEnv(VecEnv):
         self.roles = tuple(core.roles)
         self.state_dim = core.state_dim
         self.has_graph = core.has_graph
+        self.graph_roles = int(core.graph_roles)
         self.shared_reward = core.shared_reward
         self.agent_names = list(core.agent_names)
         self._book = EpisodeBook(self.num_envs, self.shared_reward)
@@ -166,6 +169,7 @@ class ParallelVecEnv(VecEnv):
         self.num_actions = tuple(int(first.action_space(a).n) for a in self.agent_names)
         self.roles = tuple(getattr(first, "roles", None) or ["agent"] * self.num_agents)
         self.has_graph = hasattr(first, "communication_graph") and getattr(first, "has_graph", False)
+        self.graph_roles = int(getattr(first, "graph_roles", 0)) if self.has_graph else 0
         self.shared_reward = bool(getattr(first, "shared_reward", False))
         self._seed = seed
         self._obs = np.zeros((num_envs, self.num_agents, max(self.obs_dims)), np.float32)
@@ -236,11 +240,16 @@ class ParallelVecEnv(VecEnv):
     def _graph(self) -> np.ndarray | None:
         if not self.has_graph:
             return None
-        g = np.zeros((self.num_envs, self.num_agents, self.num_agents), bool)
+        g = np.zeros((self.num_envs, self.num_agents, self.num_agents), np.int8)
         for b, env in enumerate(self.envs):
+            if self.graph_roles:
+                for receiver, senders in env.communication_roles().items():
+                    for s, role in senders.items():
+                        g[b, self._index[receiver], self._index[s]] = role + 1
+                continue
             for receiver, senders in env.communication_graph().items():
                 for s in senders:
-                    g[b, self._index[receiver], self._index[s]] = True
+                    g[b, self._index[receiver], self._index[s]] = 1
         return g
 
 

@@ -22,15 +22,16 @@ def tiny_config(cc=2, sharing="agent", **channel) -> Config:
     return cfg.check()
 
 
-def tiny_team(cfg: Config, num_agents=3, obs_dim=2, num_actions=3, seed=0) -> tuple[Team, Channel]:
+def tiny_team(cfg: Config, num_agents=3, obs_dim=2, num_actions=3, seed=0, graph_roles=0) -> tuple[Team, Channel]:
     torch.manual_seed(seed)
     specs = group_specs(cfg, num_agents, ("agent",) * num_agents, (obs_dim,) * num_agents,
-                        (num_actions,) * num_agents, 0)
+                        (num_actions,) * num_agents, 0, graph_roles)
     team = Team(cfg, specs, num_agents).double()
-    return team, Channel(cfg.channel, num_agents, cfg.model.comm_channels)
+    return team, Channel(cfg.channel, num_agents, cfg.model.comm_channels, graph_roles)
 
 
-def tiny_rollout(cfg: Config, t=4, b=2, j=3, d=2, a=3, seed=0, delivered=None, jumbled=None, noise=False) -> Rollout:
+def tiny_rollout(cfg: Config, t=4, b=2, j=3, d=2, a=3, seed=0, delivered=None, jumbled=None, noise=False,
+                 roles=None) -> Rollout:
     rng = np.random.default_rng(seed)
     cc = cfg.model.comm_channels
     obs = torch.from_numpy(rng.normal(size=(t + 1, b, j, d)))
@@ -47,5 +48,5 @@ def tiny_rollout(cfg: Config, t=4, b=2, j=3, d=2, a=3, seed=0, delivered=None, j
         actions=torch.from_numpy(rng.integers(0, a, (t, b, j))),
         rewards=torch.from_numpy(rng.normal(size=(t, b, j))),
         ended=torch.from_numpy(ended), alive=torch.ones(t, b, j, dtype=torch.float64),
-        keep_hidden=None, hidden0=None,
+        keep_hidden=None, hidden0=None, roles=None if roles is None else torch.as_tensor(roles),
     )

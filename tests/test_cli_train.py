@@ -50,6 +50,8 @@ def test_eval_json_reports_return_and_channel(trained):
     (["--preset", "hidden-reward", "--p-jumble", "1.5"], "--p-jumble"),
     (["--preset", "hidden-reward", "--comm-channels", "-1"], "--comm-channels"),
     (["--preset", "hidden-reward", "--env-arg", "size=0"], "hidden-reward"),
+    (["--preset", "hidden-reward", "--topology", "local", "--receive", "roles", "--in-process"], "neighbour roles"),
+    (["--preset", "hidden-reward", "--receive", "roles"], "topology=local"),
 ])
 def test_bad_training_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, needle):
     out = tmp_path / "never"

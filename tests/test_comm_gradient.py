@@ -52,10 +52,24 @@ def test_comm_gradient_matches_finite_differences(channel):
 def test_comm_gradient_exact_with_jumble():
     cfg = tiny_config(p_jumble=0.5)
     team, ch = tiny_team(cfg)
-    jumbled = np.zeros((4, 2, 3), bool)
-    jumbled[1:, :, 1] = True
+    jumbled = np.zeros((4, 2, 3, 3), bool)
+    jumbled[1:, :, 1, 0] = True  # receiver 1's slot of sender 0 holds the jumbled sum
     ro = tiny_rollout(cfg, jumbled=jumbled)
     assert finite_difference_check(team, ch, ro, cfg, "agent2") > 0
+
+
+def test_comm_gradient_exact_with_role_slots():
+    cfg = tiny_config(topology="local", receive="roles", p_jumble=0.3)
+    team, ch = tiny_team(cfg, graph_roles=2)
+    rng = np.random.default_rng(3)
+    roles = rng.integers(0, 3, (4, 2, 3, 3)).astype(np.int8)  # 0: not a neighbour, 1 or 2: its role
+    roles[:, :, np.arange(3), np.arange(3)] = 0
+    delivered = (roles > 0).astype(np.float64)
+    jumbled = rng.random((4, 2, 3, 3)) < 0.3
+    ro = tiny_rollout(cfg, delivered=delivered, roles=roles, jumbled=jumbled)
+    assert team.groups["agent0"].actor[0].in_features == 2 + 2 * 2  # obs + one slot per role
+    for group in team.groups:
+        assert finite_difference_check(team, ch, ro, cfg, group) > 0
 
 
 def test_lost_messages_carry_no_gradient():
@@ -86,7 +100,7 @@ def test_jumble_sum_gives_every_sender_the_gradient():
     _, ch = tiny_team(cfg)
     sent = torch.randn(3, 2, dtype=torch.float64, requires_grad=True)  # [Js, CC]
     delivered = torch.ones(3, 3, dtype=torch.float64) - torch.eye(3, dtype=torch.float64)
-    jumbled = torch.tensor([True, False, False])
+    jumbled = torch.tensor([[True, True, True], [False] * 3, [False] * 3])
     rc = ch.receive(sent, delivered, None, jumbled)  # [Jr, 2 slots * CC]
     # Receiver 0 was jumbled: both of its slots hold the sum of senders 1 and 2.
     torch.testing.assert_close(rc[0, :2], sent[1] + sent[2])

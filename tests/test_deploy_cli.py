@@ -8,7 +8,7 @@ from click.testing import CliRunner
 
 from a3c2.checkpoint import save_checkpoint
 from a3c2.cli import main
-from a3c2.cli.train import prepare_run_dir
+from a3c2.cli.local_training import prepare_run_dir
 from a3c2.config import config_from_preset
 from a3c2.team_builder import EnvShape, build_team
 from a3c2.trained_team import CHECKPOINT_DIR

@@ -7,6 +7,7 @@ environment copy the way ``evaluate`` runs copy 0, so the deployed episodes must
 at episode starts, the GRU state and dynamic teams (traffic) in one comparison.
 """
 
+import dataclasses
 import math
 import os
 
@@ -14,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from a3c2.cli.evaluate import evaluate
+from a3c2.evaluation import evaluate
 from a3c2.config import config_from_preset
 from a3c2.team_builder import EnvShape, build_team
 from a3c2.wire import WireError, encode_array, encode_message
@@ -53,9 +54,15 @@ def observation(layout, **kw):
 def test_payloads_round_trip(layout):
     o = decode_observation(encode_observation(RUN, layout, observation(layout)), RUN, layout, 1)
     assert (o.episode, o.step, o.prev_hears, o.obs.tolist()) == (2, 3, None, [0, 1, 2])
-    hears = np.array([True, False, True, False])
+    hears = np.array([1, 0, 1, 0], np.uint8)
     assert decode_observation(encode_observation(RUN, layout, observation(layout, prev_hears=hears)),
                               RUN, layout, 1).prev_hears.tolist() == hears.tolist()
+    roles = dataclasses.replace(layout, graph_roles=3)
+    with_roles = np.array([3, 0, 1, 2], np.uint8)  # the sender's role for this receiver, 0: not heard
+    assert decode_observation(encode_observation(RUN, roles, observation(roles, prev_hears=with_roles)),
+                              RUN, roles, 1).prev_hears.tolist() == [3, 0, 1, 2]
+    with pytest.raises(WireError, match="role"):  # hidden-reward names no roles: only 0 or 1
+        decode_observation(encode_observation(RUN, layout, observation(layout, prev_hears=with_roles)), RUN, layout, 1)
     a = decode_from_agent(encode_action(RUN, layout, Action(2, 1, 4, 3, 9)), RUN, layout, 2)
     assert isinstance(a, Action) and (a.agent, a.episode, a.step, a.action) == (2, 1, 4, 3)
     m = decode_msg(encode_msg(RUN, layout, Message(0, 1, 4, np.arange(20, dtype=np.float32), 7)), RUN, layout, 0)
@@ -143,13 +150,14 @@ def test_agent_loads_only_its_groups_actor_and_communication():
     ("hidden-reward", {}, 40),
     ("hidden-reward", {"model.actor_gru": True, "channel.receive": "mean"}, 30),
     ("hidden-reward", {"channel.per_receiver": True, "model.sharing": "agent"}, 20),
-    ("traffic", {}, 2),  # 40 cars joining and leaving, local topology, mean of what is heard
+    ("traffic", {}, 2),  # 40 cars joining and leaving, local topology, a slot per neighbour role
+    ("traffic", {"channel.receive": "mean"}, 2),  # ... or the mean of what is heard
 ])
 def test_serial_greedy_replays_evaluate_exactly(preset, overrides, episodes):
     cfg, team = fresh_team(preset, **overrides)
     if preset == "traffic":
         with torch.no_grad():  # lean toward "go", so that cars also leave the map (they mostly stop)
-            team.groups["car"].actor[4].bias[1] += 0.1
+            team.groups["car"].actor[4].bias[1] += 0.3
     torch.set_num_threads(1)
     deployed = run_serial(cfg, team.param_arrays(), episodes, seed=3)
     expected = evaluate(cfg, team, episodes, seed=3, greedy=True, num_envs=1)
@@ -170,7 +178,7 @@ def test_serial_injected_faults_have_their_training_meaning():
     assert c["messages_lost_real"] == 0
     assert c["messages_lost_injected"] + c["messages_delivered"] == c["messages_attempted"]
     assert c["delivered_fraction"] == pytest.approx(0.5, abs=0.03)
-    receiver_steps = result["steps"] * 4
-    assert 0.3 * receiver_steps < c["receivers_jumbled"] < 0.5 * receiver_steps  # drawn 0.5, given >= 1 delivered
+    # The paper's jumble flips a coin per delivered message: about half of them are jumbled.
+    assert c["messages_jumbled"] == pytest.approx(0.5 * c["messages_delivered"], rel=0.1)
     silent = run_serial(config_from_preset("hidden-reward", {"channel.p_loss": 1.0}).check(), team.param_arrays(), 5, 4)
     assert silent["channel"]["messages_delivered"] == 0 and not math.isnan(silent["return_mean"])

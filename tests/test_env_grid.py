@@ -102,6 +102,17 @@ def test_navigation_beacon_reward_at_the_last_step_only():
     assert r.rewards[0].tolist() == pytest.approx([expected, expected])
 
 
+@pytest.mark.parametrize("floor, far_term", [(True, -1.0), (False, (7.5 - 24) / 7.5)])
+def test_navigation_far_beacon_term_is_floored_as_in_the_reference(floor, far_term):
+    core = NavigationCore(1, floor=floor)
+    core.reset_copies(np.array([0]), seeds=[0])
+    core.beacons[0] = [[0, 0], [14, 14]]
+    core.pos[0] = [[0, 0], [2, 2]]  # beacon (14, 14) is 24 cells away from both (not wrapped)
+    core.t[0] = core.step_limit
+    r = core.step(np.full((1, 2), STAY))
+    assert r.done[0] and r.rewards[0, 0] == pytest.approx(1.0 + far_term)
+
+
 def test_navigation_ends_when_every_beacon_is_covered():
     core = nav()
     core.beacons[0] = [[3, 3], [5, 5]]

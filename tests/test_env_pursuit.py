@@ -100,39 +100,62 @@ def test_a_captured_prey_hides_no_live_one_on_its_old_cell():
     assert core._occupied()[0, 6 + 17 * 8]
 
 
-def test_collision_costs_half_and_respawns_on_free_cells():
+def test_collision_respawns_the_first_predator_of_the_cell_as_the_reference_does():
     core = _core()
     # Predators 0 and 1 meet on (5, 6); prey 0 holds cell 0 and predator 2 cell 1, so the first
-    # free cells, in index order x + size*y, are (2, 0) and (3, 0).
+    # free cell, in index order x + size*y, is (2, 0). Predator 1, the last on the cell, stays.
+    _place(core, [[5, 5], [5, 7], [1, 0], [12, 12]], [[0, 0], [10, 3], [3, 10], [14, 8]])
+    core.draws[0, 0, core._cols["pred_cell"]] = 0.0
+    res = core.step(_act(UP, DOWN, STAY, STAY))
+    np.testing.assert_allclose(res.rewards[0], [-0.6] * 4, rtol=1e-6)
+    assert core.pred[0, 0].tolist() == [2, 0] and core.pred[0, 1].tolist() == [5, 6]
+    assert core.episode_metrics(0)["collisions"] == 1
+    assert len({tuple(p) for p in core.pred[0]}) == 4
+
+
+def test_rule_all_respawns_every_predator_of_the_cell():
+    core = _core(collision_rule="all")
     _place(core, [[5, 5], [5, 7], [1, 0], [12, 12]], [[0, 0], [10, 3], [3, 10], [14, 8]])
     core.draws[0, 0, core._cols["pred_cell"]] = 0.0
     res = core.step(_act(UP, DOWN, STAY, STAY))
     np.testing.assert_allclose(res.rewards[0], [-0.6] * 4, rtol=1e-6)
     assert core.pred[0, 0].tolist() == [2, 0] and core.pred[0, 1].tolist() == [3, 0]
     assert core.episode_metrics(0)["collisions"] == 1
-    cells = {tuple(p) for p in core.pred[0]}
-    assert len(cells) == 4
 
 
-def test_respawn_cell_is_uniform_among_free_cells():
-    core = _core()
+@pytest.mark.parametrize("rule, moved", [("reference", (0,)), ("all", (0, 1))])
+def test_respawn_cell_is_uniform_among_free_cells(rule, moved):
+    core = _core(collision_rule=rule)
     for u in (0.3, 0.77, 0.999):
         _place(core, [[5, 5], [5, 7], [1, 0], [12, 12]], [[0, 0], [10, 3], [3, 10], [14, 8]])
         core.t[0] = 0
         core.draws[0, 0, core._cols["pred_cell"]] = u
         taken = {(0, 0), (10, 3), (3, 10), (14, 8), (1, 0), (12, 12), (5, 6)}
         core.step(_act(UP, DOWN, STAY, STAY))
-        for j in (0, 1):
+        for j in moved:
             assert tuple(core.pred[0, j]) not in taken
         assert tuple(core.pred[0, 0]) != tuple(core.pred[0, 1])
 
 
-def test_three_predators_on_one_cell_are_one_collision():
-    core = _core()
+@pytest.mark.parametrize("rule, reward, collisions, left_on_cell", [
+    ("reference", -0.1 - 2 * 0.5, 2, 1),  # the reference charges each of the two it moves away
+    ("all", -0.1 - 0.5, 1, 0),
+])
+def test_three_predators_on_one_cell(rule, reward, collisions, left_on_cell):
+    core = _core(collision_rule=rule)
     _place(core, [[5, 5], [5, 7], [4, 6], [12, 12]], [[0, 0], [10, 3], [3, 10], [14, 8]])
     res = core.step(_act(UP, DOWN, RIGHT, STAY))
-    np.testing.assert_allclose(res.rewards[0], [-0.6] * 4, rtol=1e-6)
-    assert len({tuple(p) for p in core.pred[0]}) == 4 and (5, 6) not in {tuple(p) for p in core.pred[0]}
+    np.testing.assert_allclose(res.rewards[0], [reward] * 4, rtol=1e-6)
+    cells = [tuple(p) for p in core.pred[0]]
+    assert len(set(cells)) == 4 and cells.count((5, 6)) == left_on_cell
+    assert core.episode_metrics(0)["collisions"] == collisions
+    if rule == "reference":
+        assert cells[2] == (5, 6)  # the highest index stays
+
+
+def test_a_bad_collision_rule_is_refused():
+    with pytest.raises(ValueError, match="collision_rule"):
+        PursuitCore(num_envs=1, collision_rule="none")
 
 
 @pytest.mark.parametrize("pred, prey, coin, expected", [

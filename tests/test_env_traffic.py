@@ -227,6 +227,8 @@ def test_hearing_is_local():
     assert set(np.flatnonzero(g[2])) == {0}  # on an exit cell: the approach behind, nothing crossing
     assert set(np.flatnonzero(g[3])) == {0, 5}  # car 3 goes straight to (5, 6); car 0 is crossing
     assert not g[4].any() and not g[:, 4].any()
+    assert core.graph_roles == 3 and g[0, [1, 2, 3]].tolist() == [1, 2, 3]  # before, after, crossing
+    assert g[2, 0] == 1 and g[3, [0, 5]].tolist() == [3, 2]
     assert core.observe()[0, 0].tolist() == [-1, 1, 1, 1]
     assert core.observe()[0, 2].tolist() == [-1, 1, -1, -1]
     core.turns[0, 0] = True
@@ -377,8 +379,9 @@ def test_single_and_vectorized_forms_match_across_resets():
             assert out.alive[b].tolist() == [a in env.agents for a in names]
             expect = np.stack([obs[b][a] if a in env.agents else np.zeros(4, np.float32) for a in names])
             np.testing.assert_array_equal(out.obs[b], expect)
-            heard = env.communication_graph()
-            assert out.graph[b].tolist() == [[c in heard.get(a, ()) for c in names] for a in names]
+            heard = env.communication_roles()
+            assert out.graph[b].tolist() == [[heard.get(a, {}).get(c, -1) + 1 for c in names] for a in names]
+            assert set(env.communication_graph()) == set(heard)
         actions = rng.integers(0, 2, (n, 40))
         out = vec.step(actions)
         for b, env in enumerate(singles):
@@ -393,3 +396,12 @@ def test_single_and_vectorized_forms_match_across_resets():
             obs[b] = o
             np.testing.assert_array_equal(vec.state()[b], env.state())
     assert resets >= n
+
+
+def test_reference_return_also_pays_waiting_and_gone_cars():
+    # Car 0 drives and goes (+0.1), car 1 drives and stops (-0.5), car 2 waits in front of the
+    # map and the 37 others have left: the reference pays each of those 38 +0.1 as well.
+    core = _scene({0: (4, 5, EAST, False), 1: (10, 11, EAST, False)}, waiting={2: (-1, 8, EAST)})
+    result = core.step(_acts(core, c0=GO, c1=STOP))
+    assert result.rewards[0, :2].tolist() == pytest.approx([0.1, -0.5])
+    assert core.episode_metrics(0)["return_reference"] == pytest.approx(0.1 - 0.5 + 38 * 0.1)

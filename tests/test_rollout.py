@@ -1,5 +1,6 @@
 """Rollouts in vectorized envs: auto-reset, episode boundaries and the one-step message overlap."""
 
+import numpy as np
 import torch
 
 import envs
@@ -87,3 +88,26 @@ def test_channel_loss_rate_is_what_was_asked():
         attempted += ro.messages_attempted
         lost += ro.messages_lost
     assert abs(lost / attempted - 0.25) < 0.02
+
+
+def test_traffic_messages_are_routed_by_the_receiving_steps_graph_and_roles():
+    cfg = config_from_preset("traffic", {"model.size_x": 1}).check()
+    vec = envs.make_vec("traffic", 3, seed=2)
+    shape = EnvShape.of(vec)
+    collector = RolloutCollector(cfg, build_team(cfg, shape, seed=0), vec, seed=1)
+    graphs, step = [], vec.step
+
+    def recording_step(actions):
+        out = step(actions)
+        graphs.append((out.graph.copy(), out.done.copy()))
+        return out
+
+    vec.step = recording_step
+    ro = collector.collect(40)
+    for t in range(39):
+        graph, done = graphs[t]  # the graph of obs[t + 1], where the messages sent at t arrive
+        senders, receivers = ro.alive[t].numpy() > 0, ro.alive[t + 1].numpy() > 0
+        expected = (graph != 0) & senders[:, None, :] & receivers[:, :, None] & ~done[:, None, None]
+        np.testing.assert_array_equal(ro.delivered[t + 1].numpy() > 0, expected)
+        np.testing.assert_array_equal(ro.roles[t + 1].numpy(), np.where(expected, graph, 0))
+    assert ro.roles.max() == 3 and ro.delivered.sum() > 0

@@ -1,89 +1,14 @@
-"""The ``a3c2`` command line: the one place that wires the packages together."""
+"""The command line: the one place that wires the packages together.
 
-from __future__ import annotations
-
-import sys
-
-import click
-import numpy as np
-
-import envs
-from a3c2.cli.errors import UserError
+The click commands are in ``a3c2.cli.commands``; the runners they call (``local_training``,
+``process_training``) are modules of their own, which tests, benchmarks and ``a3c2.api`` import
+without loading click, Zenoh or the deploy package. ``main`` is therefore looked up lazily.
+"""
 
 
-@click.group()
-@click.version_option(package_name="a3c2")
-def main():
-    """A3C2: multi-agent actor-critic with learned communication, distributed over Zenoh."""
+def __getattr__(name):
+    if name == "main":
+        from a3c2.cli.commands import main
 
-
-@main.command("envs")
-def list_envs():
-    """List every environment with its agents, observation and action sizes."""
-    rows = []
-    for name in envs.names():
-        vec = envs.make_vec(name, 1, seed=0)
-        agents = ", ".join(f"{n}(obs {d}, act {a})" for n, d, a in zip(vec.agent_names, vec.obs_dims, vec.num_actions))
-        summary = envs.registry.entry(name).summary
-        rows.append(f"{name}\n  {summary}\n  {vec.num_agents} agents: {_compact(agents)}")
-        vec.close()
-    click.echo("\n".join(rows))
-
-
-def _compact(agents: str) -> str:
-    parts = agents.split(", ")
-    if len(parts) > 6:
-        return ", ".join(parts[:3] + ["...", parts[-1]])
-    return agents
-
-
-@main.command("rollout")
-@click.option("--env", "env_name", required=True, help="environment name (see `a3c2 envs`)")
-@click.option("--episodes", default=100, show_default=True, type=click.IntRange(min=1))
-@click.option("--envs-per-worker", "num_envs", default=16, show_default=True, type=click.IntRange(min=1))
-@click.option("--seed", default=0, show_default=True, type=int)
-def rollout(env_name, episodes, num_envs, seed):
-    """Run a uniformly random policy and print the episode return and length."""
-    try:
-        vec = envs.make_vec(env_name, num_envs, seed=seed)
-    except envs.UnknownEnvError as e:
-        raise UserError(str(e)) from None
-    rng = np.random.default_rng(seed)
-    limits = np.asarray(vec.num_actions)
-    vec.reset()
-    finished = []
-    while len(finished) < episodes:
-        actions = (rng.random((num_envs, vec.num_agents)) * limits).astype(np.int64)
-        finished += vec.step(actions).episodes
-    finished = finished[:episodes]
-    returns = np.array([e["return"] for e in finished])
-    lengths = np.array([e["length"] for e in finished])
-    click.echo(f"{env_name}: {episodes} random-policy episodes: return {returns.mean():.3f} +- {returns.std():.3f}, "
-               f"length {lengths.mean():.1f} +- {lengths.std():.1f}")
-    vec.close()
-
-
-def _register() -> None:
-    from a3c2.cli.deploy import deploy
-    from a3c2.cli.evaluate import evaluate_command
-    from a3c2.cli.plot import plot_command
-    from a3c2.cli.presets import presets_command
-    from a3c2.cli.server import server
-    from a3c2.cli.status import status
-    from a3c2.cli.train import train
-    from a3c2.cli.worker import worker
-
-    main.add_command(train)
-    main.add_command(evaluate_command)
-    main.add_command(plot_command)
-    main.add_command(presets_command)
-    main.add_command(deploy)
-    main.add_command(server)
-    main.add_command(worker)
-    main.add_command(status)
-
-
-_register()
-
-if __name__ == "__main__":
-    sys.exit(main())
+        return main
+    raise AttributeError(f"module 'a3c2.cli' has no attribute {name!r}")

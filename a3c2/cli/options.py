@@ -28,10 +28,15 @@ TRAINING_FLAGS = [
     ("--checkpoint-interval", "train.checkpoint_interval", int, "updates between checkpoints"),
     ("--max-staleness", "train.max_staleness", int, "refuse gradients this many versions old"),
     ("--topology", "channel.topology", click.Choice(["broadcast", "local", "unicast"]), "who hears whom"),
-    ("--receive", "channel.receive", click.Choice(["slots", "sum", "mean"]), "receiver input"),
+    ("--receive", "channel.receive", click.Choice(["slots", "roles", "sum", "mean"]),
+     "receiver input: a slot per sender, a slot per neighbour role (traffic), or the sum/mean"),
     ("--p-loss", "channel.p_loss", float, "message loss probability"),
     ("--noise", "channel.noise", float, "Gaussian noise sigma on messages"),
-    ("--p-jumble", "channel.p_jumble", float, "probability a receiver gets the sum of its messages"),
+    ("--noise-mode", "channel.noise_mode", click.Choice(["sender", "independent"]),
+     "sender (the paper's): one offset per sender on all its channels; independent: per receiver and channel"),
+    ("--p-jumble", "channel.p_jumble", float, "probability a delivered message is replaced by the sum of all received"),
+    ("--jumble-mode", "channel.jumble_mode", click.Choice(["slot", "receiver"]),
+     "slot (the paper's): a coin per delivered message; receiver: one coin for all of a receiver's slots"),
 ]
 BOOLEAN_FLAGS = [
     ("--per-receiver/--one-message", "channel.per_receiver", "a distinct message per receiver"),
@@ -55,13 +60,18 @@ def training_options(fn):
                       help="environment constructor argument (JSON value), repeatable")(fn)
     fn = click.option("--paper", is_flag=True, default=False,
                       help="Table 1's values as the paper ran them (its lr, gamma and N workers of one env each)")(fn)
-    fn = click.option("--preset", required=True, help="a row of the paper's Table 1 (`a3c2 presets`)")(fn)
+    fn = click.option("--env", "env_name", default=None, metavar="PACKAGE.MODULE:FACTORY",
+                      help="train on any PettingZoo ParallelEnv that this importable callable returns "
+                           "(with --preset: that preset's values; without: the generic row of presets.toml)")(fn)
+    fn = click.option("--preset", default=None,
+                      help="a row of the paper's Table 1 (`a3c2 presets`); optional with --env")(fn)
     return fn
 
 
-def config_from_options(preset: str, env_args, options: dict) -> Config:
-    """The checked config: preset (Table 1's values with --paper), then every flag that was given."""
-    return apply_options(config_from_preset(preset, paper=bool(options.get("paper"))), env_args, options)
+def config_from_options(preset: str | None, env_args, options: dict, env: str | None = None) -> Config:
+    """The checked config: preset (Table 1's values with --paper) or the generic row for --env,
+    on --env's environment where given, then every flag that was given."""
+    return apply_options(config_from_preset(preset, paper=bool(options.get("paper")), env=env), env_args, options)
 
 
 def apply_options(cfg: Config, env_args, options: dict) -> Config:

@@ -72,13 +72,13 @@ def install_stop_signals(on_stop) -> None:
               help="run directory: config, metrics, TensorBoard, checkpoints (none: keep nothing)")
 @click.option("--resume", is_flag=True, help="continue the run in --out from its last checkpoint")
 @click.option("--progress/--no-progress", default=True, help="show a progress bar")
-def server(preset, env_args, run, listen, connect, zenoh_config, out, resume, progress, **options):
+def server(preset, env_name, env_args, run, listen, connect, zenoh_config, out, resume, progress, **options):
     """Serve a run's global networks over Zenoh: ps/update, ps/params, ps/status."""
     run = checked_run_name(run)
     # One thread: the updates are small, and a second torch thread spin-waits on the core the
     # workers need (measured: 0.2 of a core at 15 updates/s, 0.04 with one thread).
     torch.set_num_threads(1)
-    core, counters = build_core(preset, env_args, options, out, resume)
+    core, counters = build_core(preset, env_args, options, out, resume, env_name)
     try:
         session = open_session(connect, listen, zenoh_config,
                                connect_timeout_s=CONNECT_TIMEOUT_S if connect else None)
@@ -96,26 +96,28 @@ def server(preset, env_args, run, listen, connect, zenoh_config, out, resume, pr
                + (f", checkpoint in {out}" if out is not None else ""))
 
 
-def build_core(preset, env_args, options, out: Path | None, resume: bool) -> tuple[ParameterServerCore, dict]:
+def build_core(preset, env_args, options, out: Path | None, resume: bool,
+               env: str | None = None) -> tuple[ParameterServerCore, dict]:
     """The core, fresh or restored from --out; every user error is one line, exit 2."""
     try:
         if resume:
-            return resumed_core(preset, env_args, options, out)
-        cfg = config_from_options(preset, env_args, options)
+            return resumed_core(preset, env_args, options, out, env)
+        cfg = config_from_options(preset, env_args, options, env)
         if out is not None and out.exists() and any(out.iterdir()):
             raise ConfigError(f"{out} already holds files; choose a new --out directory, or --resume")
         return ParameterServerCore(cfg, EnvShape.probe(cfg)), {}
     except (ConfigError, UnknownEnvError, CheckpointError) as e:
         raise UserError(str(e)) from None
     except (TypeError, ValueError) as e:
-        raise UserError(f"environment {preset!r} rejected its arguments: {e}") from None
+        raise UserError(f"environment {env or preset!r} rejected its arguments: {e}") from None
 
 
-def resumed_core(preset, env_args, options, out: Path | None) -> tuple[ParameterServerCore, dict]:
+def resumed_core(preset, env_args, options, out: Path | None,
+                 env: str | None = None) -> tuple[ParameterServerCore, dict]:
     if out is None:
         raise ConfigError("--resume needs the --out directory of the run to continue")
     _, meta = load_checkpoint(out / CHECKPOINT_DIR)
-    cfg = resumed_config(meta["config"], preset, env_args, options)
+    cfg = resumed_config(meta["config"], preset, env_args, options, env)
     core = ParameterServerCore(cfg, EnvShape.probe(cfg))
     try:
         meta = restore_checkpoint(out, core)
@@ -124,11 +126,13 @@ def resumed_core(preset, env_args, options, out: Path | None) -> tuple[Parameter
     return core, meta.get("counters", {})
 
 
-def resumed_config(saved: dict, preset: str, env_args, options: dict) -> Config:
+def resumed_config(saved: dict, preset: str | None, env_args, options: dict, env: str | None = None) -> Config:
     """The checkpoint's config, with the flags given now on top (e.g. a larger --max-steps)."""
     cfg = Config.from_dict(saved)
-    if cfg.preset != preset:
+    if preset is not None and cfg.preset != preset:
         raise ConfigError(f"--resume: the run was trained with preset {cfg.preset!r}, not {preset!r}")
+    if env is not None and cfg.env.name != env:
+        raise ConfigError(f"--resume: the run was trained on --env {cfg.env.name!r}, not {env!r}")
     return apply_options(cfg, env_args, options)
 
 

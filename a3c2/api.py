@@ -1,0 +1,129 @@
+"""A3C2 from Python: configure, train, evaluate and act on any PettingZoo ParallelEnv.
+
+    from a3c2 import api
+
+    cfg = api.make_config(env="my_env:make", comm_channels=4, max_steps=200_000)
+    api.train(cfg, "runs/mine")                    # threads of this process; processes=True: server + workers
+    print(api.evaluate("runs/mine", episodes=100))  # what `a3c2 eval runs/mine --json` prints
+    policy = api.load_policy("runs/mine")           # obs dict -> actions dict, the messages kept between steps
+    obs, _ = env.reset(seed=0)
+    while env.agents:
+        obs, rewards, terminations, truncations, infos = env.step(policy.act(obs))
+
+``env`` is a callable that returns a ParallelEnv (a module-level function or class) or its
+import path ``"package.module:factory"``; the run's config.json records the path, so ``a3c2
+eval``, ``deploy`` and ``render`` work on the run directory wherever the path imports (a factory
+defined in the script being run is ``"__main__:..."``: fine in this process, not for worker
+processes or a later CLI command). A run directory written here is the CLI's.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+import envs
+from a3c2.config import ChannelConfig, Config, ConfigError, ModelConfig, TrainConfig, config_from_preset, set_field
+from a3c2.evaluation import evaluate as _evaluate
+from a3c2.cli.local_training import prepare_run_dir, run_in_process
+from a3c2.team_builder import EnvShape
+from a3c2.team_policy import TeamPolicy
+from a3c2.trained_team import load_run, team_from_run
+from envs import imported
+
+__all__ = ["make_config", "train", "evaluate", "load_policy", "env_path", "TeamPolicy"]
+
+# Every config field by its own name (no name repeats across sections): comm_channels, lr, p_loss, ...
+_FIELDS = {f: f"{section}.{f}" for section, cls in (("model", ModelConfig), ("channel", ChannelConfig),
+                                                   ("train", TrainConfig)) for f in cls.__dataclass_fields__}
+
+
+def env_path(env) -> str:
+    """``"package.module:factory"`` for a factory given as a callable (or the path itself)."""
+    if isinstance(env, str):
+        return env
+    module, qualname = getattr(env, "__module__", None), getattr(env, "__qualname__", None)
+    if not module or not qualname or "<" in qualname:
+        raise ConfigError(f"{env!r} cannot be imported by name (a lambda, a partial or a function defined in "
+                          "another); give a module-level function or class, or 'package.module:factory'")
+    path = f"{module}{imported.SEPARATOR}{qualname}"
+    if imported.load_factory(path) is not env:
+        raise ConfigError(f"{path} does not import as {env!r}; give 'package.module:factory'")
+    return path
+
+
+def make_config(env=None, preset: str | None = None, env_kwargs: dict | None = None, paper: bool = False,
+                **fields) -> Config:
+    """The checked config of a run: the preset's values (``a3c2 presets``), or the generic row of
+    presets.toml for ``env`` without a preset, on ``env`` where given, with ``env_kwargs`` for its
+    factory and any config field by name on top (``comm_channels=0``, ``max_steps=...``,
+    ``lr=...``, ``p_loss=...``: the fields of ``a3c2.config``). The environment is built and
+    checked once; a bad one is an ``envs.EnvSpecError``, a bad value a ``ConfigError``."""
+    cfg = config_from_preset(preset, paper=paper, env=None if env is None else env_path(env))
+    cfg.env.kwargs.update(env_kwargs or {})
+    for name, value in fields.items():
+        if name not in _FIELDS:
+            raise ConfigError(f"unknown config field {name!r}; fields are {', '.join(sorted(_FIELDS))}")
+        set_field(cfg, _FIELDS[name], value)
+    cfg.check()
+    EnvShape.probe(cfg)
+    return cfg
+
+
+def train(cfg: Config, out=None, processes: bool = False, progress: bool = False) -> dict:
+    """Train to the config's step or time limit; returns the last metrics line. ``out`` (a new or
+    empty directory) receives what ``a3c2 train`` writes: config.json, metrics, checkpoint.
+
+    ``processes=False``: the server core and ``cfg.train.workers`` worker loops as threads of this
+    process (``a3c2 train --in-process``; ``out`` may be None: nothing is kept). ``True``: one
+    ``a3c2 server`` and the workers as processes on loopback, as ``a3c2 train`` runs them."""
+    out = None if out is None else Path(out)
+    if not processes:
+        if out is not None:
+            prepare_run_dir(out, cfg)
+        return run_in_process(cfg, out, progress)
+    from a3c2.cli.train import flags_for_config  # the server process is configured by its flags
+    from a3c2.cli.process_training import run_processes
+
+    if out is None:
+        raise ConfigError("training with processes needs an out directory (the server's)")
+    if cfg.env.name.startswith(f"__main__{imported.SEPARATOR}"):
+        raise ConfigError(f"{cfg.env.name}: worker processes cannot import a factory of the running script "
+                          "(__main__); put it in a module and give 'package.module:factory'")
+    if out.exists() and any(out.iterdir()):
+        raise ConfigError(f"{out} already holds files; choose a new out directory")
+    return run_processes(cfg, flags_for_config(cfg), out, progress)
+
+
+def evaluate(run_dir, episodes: int = 100, seed: int = 12345, greedy: bool = True, p_loss: float | None = None,
+             noise: float | None = None, p_jumble: float | None = None) -> dict:
+    """``a3c2 eval RUN_DIR --json``: mean/std return, length and env metrics over ``episodes``
+    (every env copy contributing equally), with the run's channel settings unless overridden."""
+    cfg, team, meta = _load(run_dir, p_loss, noise, p_jumble)
+    return {**_evaluate(cfg, team, episodes, seed, greedy), "checkpoint_version": meta.get("version")}
+
+
+def load_policy(run_dir, greedy: bool = True, seed: int = 0, p_loss: float | None = None,
+                noise: float | None = None, p_jumble: float | None = None) -> TeamPolicy:
+    """The trained team of ``run_dir`` acting in one environment: ``policy.act(obs) -> actions``,
+    ``policy.reset()`` at each episode start (see ``a3c2.team_policy``)."""
+    cfg, team, _ = _load(run_dir, p_loss, noise, p_jumble)
+    env = envs.make(cfg.env.name, **cfg.env.kwargs)
+    try:
+        agents = list(env.possible_agents)
+        obs_dims = [int(np.prod(env.observation_space(a).shape)) for a in agents]
+        graph_roles = int(getattr(env, "graph_roles", 0))
+    finally:
+        env.close()
+    return TeamPolicy(cfg, team, agents, obs_dims, graph_roles, greedy=greedy, seed=seed)
+
+
+def _load(run_dir, p_loss, noise, p_jumble):
+    cfg, params, meta = load_run(Path(run_dir))
+    for name, value in (("p_loss", p_loss), ("noise", noise), ("p_jumble", p_jumble)):
+        if value is not None:
+            setattr(cfg.channel, name, value)
+    cfg.check()
+    team, _ = team_from_run(cfg, params, meta)
+    return cfg, team, meta

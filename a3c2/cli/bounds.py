@@ -1,0 +1,68 @@
+"""``a3c2 bounds``: an environment's reference returns, the random policy and a scripted oracle."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+import envs
+from a3c2.cli.errors import UserError
+from a3c2.cli.options import apply_options
+from a3c2.config import Config, ConfigError, EnvConfig, config_from_preset
+from a3c2.evaluation import result_lines
+from a3c2.policy_bounds import POLICIES, measure
+from envs.oracles import ORACLES
+
+
+def env_config(preset: str | None, env: str | None, env_args) -> EnvConfig:
+    """The environment of ``--preset`` (its name and kwargs) or ``--env``, with ``--env-arg`` on top."""
+    if (preset is None) == (env is None):
+        raise UserError("give exactly one of --preset and --env")
+    try:
+        cfg = config_from_preset(preset) if preset is not None else Config(env=EnvConfig(name=env))
+        return apply_options(cfg, env_args, {}).env
+    except ConfigError as e:
+        raise UserError(str(e)) from None
+
+
+def check_env(env: EnvConfig, oracle: bool) -> None:
+    """Build the environment once: an unknown one, arguments it refuses and an oracle where there is
+    none (an env without a native core) are user errors, caught before any episode runs."""
+    try:
+        vec = envs.make_vec(env.name, 1, seed=0, **env.kwargs)
+    except envs.UnknownEnvError as e:
+        raise UserError(str(e).splitlines()[0]) from None
+    except (TypeError, ValueError) as e:
+        line = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise UserError(line if line.startswith(env.name) else f"{env.name}: {line}") from None
+    native = hasattr(vec, "core")
+    vec.close()
+    if oracle and not (native and env.name in ORACLES):
+        raise UserError(f"{env.name}: no oracle here; the oracles read the native core's state of "
+                        f"{', '.join(ORACLES)} (no --env-arg backend=mpe2); --policy random runs on any env")
+
+
+@click.command("bounds")
+@click.option("--preset", default=None, help="take the environment and its arguments from a preset")
+@click.option("--env", "env_name", default=None, help="environment name (see `a3c2 envs`)")
+@click.option("--env-arg", "env_args", multiple=True, metavar="KEY=VALUE",
+              help="environment constructor argument (JSON value), repeatable")
+@click.option("--episodes", default=100, show_default=True, type=int)
+@click.option("--seed", default=12345, show_default=True, type=int)
+@click.option("--policy", default="both", show_default=True, type=click.Choice([*POLICIES, "both"]))
+@click.option("--json", "as_json", is_flag=True, help="print one JSON object: policy -> result")
+def bounds_command(preset, env_name, env_args, episodes, seed, policy, as_json):
+    """The random policy (lower bound) and the scripted oracle (upper bound), measured as `a3c2 eval`
+    measures a checkpoint: mean/std return, mean length and every env metric."""
+    if episodes < 1:
+        raise UserError("--episodes must be >= 1")
+    env = env_config(preset, env_name, env_args)
+    chosen = POLICIES if policy == "both" else (policy,)
+    check_env(env, oracle="oracle" in chosen)
+    results = {name: measure(env.name, name, episodes, seed, **env.kwargs) for name in chosen}
+    if as_json:
+        click.echo(json.dumps(results))
+        return
+    for result in results.values():
+        click.echo("\n".join(result_lines(result)))

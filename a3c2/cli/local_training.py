@@ -1,0 +1,85 @@
+"""Training on this machine in one process: the server core and the worker loops as threads.
+
+A3C style, without Zenoh: the baseline the distributed form is measured against, the fast path
+of tests, and the trainer behind ``a3c2 train --in-process`` and ``a3c2.api.train``. (Issue 15
+puts this runner in ``a3c2``, so the CLI and the Python API share it; it is the one module of
+``a3c2`` besides ``process_training`` that wires in ``parameter_server`` and ``worker``.)
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from a3c2.config import Config, ConfigError
+from a3c2.run_log import RunLog
+from a3c2.team_builder import EnvShape
+from a3c2.trained_team import CONFIG_FILE
+from parameter_server.checkpointing import write_checkpoint
+from parameter_server.core import ParameterServerCore
+from parameter_server.local_service import InProcessService
+from worker.loop import WorkerLoop, run_worker_thread
+
+
+def worker_seed(cfg: Config, index: int) -> int:
+    return cfg.train.seed + 1000 * (index + 1)
+
+
+def prepare_run_dir(out: Path, cfg: Config) -> None:
+    if out.exists() and any(out.iterdir()):
+        raise ConfigError(f"{out} already holds files; choose a new --out directory")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / CONFIG_FILE).write_text(cfg.to_json())
+
+
+def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line=None) -> dict:
+    """Train until the step or time limit; returns the last metrics line (each goes to on_line)."""
+    torch.set_num_threads(1)
+    core = ParameterServerCore(cfg, EnvShape.probe(cfg))
+    log = RunLog(out, cfg.train.max_steps, cfg.to_dict(), progress, on_line=on_line)
+    service = InProcessService(core, log.add)
+    loops = [WorkerLoop(cfg, service, f"w{i}", worker_seed(cfg, i), overlap_push=False)
+             for i in range(cfg.train.workers)]
+    errors: list[Exception] = []
+    threads = [run_worker_thread(loop, errors) for loop in loops]
+    start = last_log = time.monotonic()
+    last_ckpt = 0
+    try:
+        while not errors and log.env_steps < cfg.train.max_steps:
+            if cfg.train.max_time and time.monotonic() - start >= cfg.train.max_time:
+                break
+            time.sleep(0.02)
+            if time.monotonic() - last_log >= cfg.train.log_interval:
+                last_log = time.monotonic()
+                log.flush(_server_stats(core))
+            if out is not None and core.updates_applied - last_ckpt >= cfg.train.checkpoint_interval:
+                last_ckpt = core.updates_applied
+                write_checkpoint(out, core, _run_counters(log))
+    except KeyboardInterrupt:
+        print("interrupted: stopping workers and writing a checkpoint", file=sys.stderr)
+    finally:
+        service.stopping.set()
+        for loop, th in zip(loops, threads):
+            loop.stop_event.set()
+            th.join(timeout=30)
+            loop.close()
+    line = log.flush(_server_stats(core))
+    if out is not None:
+        write_checkpoint(out, core, _run_counters(log))
+    log.close()
+    if errors:
+        raise errors[0]
+    return line
+
+
+def _server_stats(core: ParameterServerCore) -> dict:
+    c = core.counters()
+    return {"version": c["version"], "updates": c["updates_applied"],
+            "updates_rejected": sum(c["updates_rejected"].values()), "staleness_mean": c["staleness_mean"]}
+
+
+def _run_counters(log: RunLog) -> dict:
+    return {"env_steps": log.env_steps, "agent_steps": log.agent_steps, "episodes": log.episodes}

@@ -1,0 +1,90 @@
+"""Reference bounds of an environment: a uniformly random policy and a scripted oracle.
+
+Both are measured with the episode statistics of ``a3c2 eval`` (``a3c2.cli.evaluate.evaluate``):
+each of the B env copies contributes the same number of episodes (taking the first N episodes
+to finish would favour the short ones), and the result is the same dict: return mean and std,
+length mean and the ``env/<metric>`` means of ``a3c2.run_log.mean_metrics``.
+
+A policy here is a callable ``act(vec) -> actions [B, J] int64`` called before every step;
+``random_policy`` samples each agent's valid actions uniformly, ``oracle_policy`` is the env's
+scripted oracle (``envs.oracles``), which reads the native core's state (``vec.core``).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+import envs
+from a3c2.run_log import mean_metrics
+from envs.oracles import oracle_for
+
+POLICIES = ("random", "oracle")
+Policy = Callable[[envs.VecEnv], np.ndarray]
+
+
+def random_policy(vec: envs.VecEnv, seed: int) -> Policy:
+    """Uniform actions: agent j's from 0 .. vec.num_actions[j] - 1, drawn from one seeded generator."""
+    rng = np.random.default_rng(seed)
+    limits = np.asarray(vec.num_actions)
+
+    def act(vec: envs.VecEnv) -> np.ndarray:
+        return (rng.random((vec.num_envs, vec.num_agents)) * limits).astype(np.int64)
+
+    return act
+
+
+def oracle_policy(vec: envs.VecEnv) -> Policy:
+    """The env's scripted oracle over its native core (ValueError for another backend)."""
+    core = getattr(vec, "core", None)
+    if core is None:
+        raise ValueError(f"{vec.name}: the oracle reads the native core's state; this env runs another backend")
+    oracle = oracle_for(vec.name)
+    return lambda vec: oracle(core)
+
+
+def run_episodes(vec: envs.VecEnv, act: Policy, episodes: int) -> list[dict]:
+    """The records of ``episodes`` episodes of ``act`` on ``vec``; every copy contributes equally."""
+    per_copy = -(-episodes // vec.num_envs)
+    done: dict[int, list] = {b: [] for b in range(vec.num_envs)}
+    vec.reset()
+    while any(len(v) < per_copy for v in done.values()):
+        for ep in vec.step(act(vec)).episodes:
+            if len(done[ep["env"]]) < per_copy:
+                done[ep["env"]].append(ep)
+    return [ep for b in range(vec.num_envs) for ep in done[b]][:episodes]
+
+
+def policy_episodes(name: str, policy: str, episodes: int, seed: int = 0, num_envs: int = 16,
+                    backend: str | None = None, **kwargs) -> list[dict]:
+    """``episodes`` episode records of the random policy or the oracle on env ``name``.
+
+    The vector is seeded with ``seed`` (copy b with seed + b), the random policy's generator too.
+    """
+    if policy not in POLICIES:
+        raise ValueError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
+    vec = envs.make_vec(name, min(num_envs, episodes), seed=seed, backend=backend, **kwargs)
+    try:
+        act = random_policy(vec, seed) if policy == "random" else oracle_policy(vec)
+        return run_episodes(vec, act, episodes)
+    finally:
+        vec.close()
+
+
+def summarize(name: str, policy: str, finished: list[dict]) -> dict:
+    """The ``evaluate``-shaped result of finished episodes."""
+    returns = np.array([ep["return"] for ep in finished])
+    result = {
+        "env": name, "episodes": len(finished), "policy": policy,
+        "return_mean": float(returns.mean()), "return_std": float(returns.std()),
+        "length_mean": float(np.mean([ep["length"] for ep in finished])),
+    }
+    result.update(mean_metrics(finished))
+    return result
+
+
+def measure(name: str, policy: str, episodes: int, seed: int = 0, num_envs: int = 16,
+            backend: str | None = None, **kwargs) -> dict:
+    """Mean/std return, mean length and env metrics of ``policy`` over ``episodes`` episodes."""
+    return summarize(name, policy, policy_episodes(name, policy, episodes, seed, num_envs, backend, **kwargs))

@@ -1,0 +1,230 @@
+"""Any PettingZoo ParallelEnv, named by its import path ``"package.module:factory"``.
+
+``factory(**kwargs)`` is any importable callable (a function, a class, PettingZoo's
+``parallel_env``) that returns a ``pettingzoo.ParallelEnv``. ``make`` builds one and checks it once
+(``check``: the subset of ``pettingzoo.test.parallel_api_test`` that training relies on, which is
+fast on big environments); ``make_vec`` builds B copies in ``envs.vector.ParallelVecEnv``, the
+generic vectorized form (it steps the copies one by one in Python).
+
+What A3C2 takes: ``Box`` observations of any shape (flattened to one vector per agent) and
+``Discrete`` actions; agents may join and leave during an episode (PettingZoo's ``agents``);
+an optional ``communication_graph()`` (receiver -> the senders it hears) restricts hearing under
+``--topology local``; an optional ``state()`` serves ``--centralized-critic``. Agents whose
+spaces differ get their own parameter groups (``ImportedParallelEnv.roles``). Continuous actions
+are not supported.
+
+A name that cannot be imported, is not callable, does not return a ParallelEnv or returns one
+with spaces A3C2 cannot train on is an ``EnvSpecError`` with a one-line message.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import re
+import sys
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import AECEnv, ParallelEnv
+
+from envs.registry import UnknownEnvError
+from envs.vector import ParallelVecEnv
+
+SEPARATOR = ":"
+
+
+class EnvSpecError(UnknownEnvError):
+    """An environment named by import path cannot be built, or is not one A3C2 can train on."""
+
+
+def is_import_path(name: str) -> bool:
+    return SEPARATOR in name
+
+
+def load_factory(path: str):
+    """The callable that ``"package.module:factory"`` names (``factory`` may be dotted)."""
+    module_name, _, attr = path.partition(SEPARATOR)
+    if not module_name or not attr or SEPARATOR in attr:
+        raise EnvSpecError(f"environment {path!r}: expected 'package.module:factory'")
+    # As `python -m` does, so `a3c2 train --env my_env:make` finds my_env.py in the current directory.
+    if os.getcwd() not in sys.path and "" not in sys.path:
+        sys.path.append(os.getcwd())
+    try:
+        target = importlib.import_module(module_name)
+    except Exception as e:  # an ImportError, or whatever the module raises while it loads
+        raise EnvSpecError(f"environment {path!r}: cannot import {module_name!r}: {type(e).__name__}: {e}") from None
+    for part in attr.split("."):
+        try:
+            target = getattr(target, part)
+        except AttributeError:
+            raise EnvSpecError(f"environment {path!r}: {module_name!r} has no attribute {attr!r}") from None
+    if not callable(target):
+        raise EnvSpecError(f"environment {path!r}: {attr!r} is a {type(target).__name__}, not a callable "
+                           "that returns a PettingZoo ParallelEnv")
+    return target
+
+
+def build(path: str, kwargs: dict) -> "ImportedParallelEnv":
+    """One environment from its factory (unchecked: ``check`` it once)."""
+    factory = load_factory(path)
+    try:
+        env = factory(**kwargs)
+    except Exception as e:  # bad arguments (TypeError) or anything the user's constructor raises
+        raise EnvSpecError(f"environment {path!r} failed with arguments {kwargs}: {type(e).__name__}: {e}") from None
+    if isinstance(env, AECEnv):
+        raise EnvSpecError(f"environment {path!r} returned an AECEnv; give its parallel_env (or wrap it with "
+                           "pettingzoo.utils.conversions.aec_to_parallel)")
+    if not isinstance(env, ParallelEnv):
+        raise EnvSpecError(f"environment {path!r} returned {type(env).__name__} {env!r:.40}, "
+                           "not a PettingZoo ParallelEnv")
+    return ImportedParallelEnv(env, path)
+
+
+def make(path: str, **kwargs) -> "ImportedParallelEnv":
+    env = build(path, kwargs)
+    check(env)
+    return env
+
+
+def make_vec(path: str, num_envs: int, seed: int | None = None, **kwargs):
+    if num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    copies = [make(path, **kwargs)] + [build(path, kwargs) for _ in range(num_envs - 1)]
+    return ParallelVecEnv(iter(copies).__next__, num_envs, seed=seed, name=path)
+
+
+def check(env: "ImportedParallelEnv") -> None:
+    """What training relies on: fixed agents, Box observations and Discrete actions per agent,
+    the same spaces after reset, and reset returning an observation of the right size for every
+    live agent. Resets ``env`` once."""
+    name = env.path
+    agents = list(env.possible_agents)
+    if not agents:
+        raise EnvSpecError(f"environment {name!r}: possible_agents is empty")
+    if len(set(agents)) != len(agents) or not all(isinstance(a, str) and a for a in agents):
+        raise EnvSpecError(f"environment {name!r}: possible_agents must be distinct non-empty strings, "
+                           f"got {agents!r}")
+    before = {a: (env.observation_space(a), env.action_space(a)) for a in agents}
+    for a, (obs_space, act_space) in before.items():
+        if not isinstance(obs_space, spaces.Box):
+            raise EnvSpecError(f"environment {name!r}: agent {a!r} observes a {type(obs_space).__name__} space; "
+                               "A3C2 takes Box observations of any shape (flatten Dict/Tuple spaces in the env, "
+                               "e.g. with gymnasium.spaces.flatten)")
+        if not isinstance(act_space, spaces.Discrete):
+            raise EnvSpecError(f"environment {name!r}: agent {a!r} acts in a {type(act_space).__name__} space; "
+                               "A3C2 takes Discrete actions (continuous actions are not supported)")
+    try:
+        result = env.reset(seed=0)
+    except Exception as e:
+        raise EnvSpecError(f"environment {name!r}: reset(seed=0) failed: {type(e).__name__}: {e}") from None
+    if not (isinstance(result, tuple) and len(result) == 2 and isinstance(result[0], dict)):
+        raise EnvSpecError(f"environment {name!r}: reset() must return (observations, infos), two dicts keyed by agent")
+    for a in agents:
+        if (env.observation_space(a), env.action_space(a)) != before[a]:
+            raise EnvSpecError(f"environment {name!r}: agent {a!r}'s spaces changed on reset; A3C2 needs them fixed")
+    obs, live = result[0], list(env.agents)
+    if not live or set(live) - set(agents):
+        raise EnvSpecError(f"environment {name!r}: after reset, agents must be a non-empty subset of "
+                           f"possible_agents, got {live!r}")
+    for a in live:
+        if a not in obs:
+            raise EnvSpecError(f"environment {name!r}: reset() returned no observation for live agent {a!r}")
+        want = int(np.prod(before[a][0].shape))
+        got = np.asarray(obs[a]).size
+        if got != want:
+            raise EnvSpecError(f"environment {name!r}: agent {a!r}'s observation has {got} values, its space "
+                               f"{before[a][0].shape} has {want}")
+
+
+def _kind(agent: str) -> str:
+    """An agent's name without its index, in the characters a parameter group's name may hold."""
+    kind = re.sub(r"[^A-Za-z0-9_-]", "_", re.sub(r"[_-]?[0-9]+$", "", agent))
+    return kind or "agent"
+
+
+class ImportedParallelEnv(ParallelEnv):
+    """A user's ParallelEnv as the rest of A3C2 sees one: its agents, spaces and dynamics unchanged,
+    plus ``roles`` (agents of one role share networks), ``has_graph`` and a ``state()`` that says
+    NotImplementedError where the env has none. The user's env itself is ``.env``."""
+
+    def __init__(self, env: ParallelEnv, path: str):
+        self.env, self.path = env, path
+        self.metadata = dict(getattr(env, "metadata", None) or {}, name=path)
+        self.possible_agents = list(env.possible_agents)
+
+    @property
+    def agents(self) -> list[str]:
+        return self.env.agents
+
+    @property
+    def unwrapped(self):
+        return self.env.unwrapped
+
+    def observation_space(self, agent):
+        return self.env.observation_space(agent)
+
+    def action_space(self, agent):
+        return self.env.action_space(agent)
+
+    def reset(self, seed=None, options=None):
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, actions):
+        starts = {a: int(self.env.action_space(a).start) for a in actions}
+        return self.env.step({a: int(act) + starts[a] for a, act in actions.items()})
+
+    def render(self):
+        return self.env.render()
+
+    def close(self):
+        self.env.close()
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        """The env's own ``roles`` if it names them, else each agent's kind: its name without the
+        index (PettingZoo's "archer_0" -> "archer"), split further by observation shape and action
+        count where agents of one kind differ, so agents whose spaces differ never share networks."""
+        own = getattr(self.env, "roles", None)
+        if own is not None:
+            return tuple(own)
+        kinds = [(_kind(a), tuple(self.env.observation_space(a).shape), int(self.env.action_space(a).n))
+                 for a in self.possible_agents]
+        spaces_of: dict[str, set] = {}
+        for kind, shape, n in kinds:
+            spaces_of.setdefault(kind, set()).add((shape, n))
+        return tuple(kind if len(spaces_of[kind]) == 1 else f"{kind}_obs{'x'.join(map(str, shape)) or '1'}_act{n}"
+                     for kind, shape, n in kinds)
+
+    @property
+    def has_graph(self) -> bool:
+        return callable(getattr(self.env, "communication_graph", None)) and bool(getattr(self.env, "has_graph", True))
+
+    @property
+    def graph_roles(self) -> int:
+        return int(getattr(self.env, "graph_roles", 0)) if self.has_graph else 0
+
+    @property
+    def shared_reward(self) -> bool:
+        return getattr(self.env, "shared_reward", False) is True
+
+    def communication_graph(self) -> dict:
+        return self.env.communication_graph()
+
+    def communication_roles(self) -> dict:
+        return self.env.communication_roles()
+
+    def episode_metrics(self) -> dict:
+        own = getattr(self.env, "episode_metrics", None)
+        return dict(own()) if callable(own) else {}
+
+    def state(self) -> np.ndarray:
+        own = getattr(self.env, "state", None)
+        if not callable(own):
+            raise NotImplementedError(f"{self.path} has no state()")
+        try:
+            return np.asarray(own(), np.float32).ravel()
+        except NotImplementedError:
+            raise
+        except Exception as e:  # PettingZoo envs without a state raise anything from AttributeError on
+            raise NotImplementedError(f"{self.path}: state() failed: {type(e).__name__}: {e}") from e

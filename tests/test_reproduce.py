@@ -1,0 +1,93 @@
+"""benchmarks/reproduce.py on a tiny budget, and the Traffic message probe of Fig. 11."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from a3c2.cli.local_training import prepare_run_dir, run_in_process
+from a3c2.config import config_from_preset
+from a3c2.message_probe import GROUPS, probe_run
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import reproduce  # noqa: E402  (benchmarks/ is no package)
+
+
+def test_fig10_table_holds_the_measured_numbers(tmp_path):
+    rc = reproduce.main(["fig10", "--env", "hidden-reward", "--seeds", "1", "--max-steps", "20000", "--cc", "0", "2",
+                         "--episodes", "8", "--out", str(tmp_path), "--in-process"])
+    assert rc == 0
+    stem = tmp_path / "fig10-hidden-reward"
+    for suffix in (".png", ".md", ".json"):
+        assert stem.with_suffix(suffix).stat().st_size > 0
+    table = json.loads(stem.with_suffix(".json").read_text())
+    md = stem.with_suffix(".md").read_text()
+    assert table["metric"] == "env/found"
+    assert [row["variant"] for row in table["rows"]] == ["cc0", "cc2"]
+    for row, cc in zip(table["rows"], (0, 2)):
+        run = tmp_path / f"hidden-reward-cc{cc}-s1"
+        measured = json.loads((run / "eval.json").read_text())
+        trained = json.loads((run / "train.json").read_text())
+        assert json.loads((run / "config.json").read_text())["model"]["comm_channels"] == cc
+        assert measured["episodes"] == 8 and measured["policy"] == "greedy"
+        assert row["return"]["values"] == [measured["return_mean"]]
+        assert row["return"]["mean"] == measured["return_mean"] and row["return"]["std"] is None
+        assert row["metric"]["mean"] == measured["env/found"]
+        assert row["env_steps"]["mean"] == trained["env_steps"] >= 20000
+        assert row["wall_s"]["mean"] == trained["wall_s"] > 0
+        assert f"| CC={cc} | 1 | {measured['return_mean']:.2f} | {measured['env/found']:.2f} |" in md
+    from a3c2.cli import main as cli
+
+    if "bounds" in cli.commands:  # `a3c2 bounds` where it exists: both policies, in the table and the figure
+        assert set(table["bounds"]) == {"random", "oracle"}
+        assert table["plot_lines"] == {name: b["return_mean"] for name, b in table["bounds"].items()}
+        assert f"| random policy | – | {table['bounds']['random']['return_mean']:.2f} |" in md
+    # Resumable: a run whose directory holds its eval json is not trained again.
+    spec = reproduce.run_specs(reproduce.parse_args(
+        ["fig10", "--seeds", "1", "--max-steps", "20000", "--out", str(tmp_path), "--in-process"]),
+        reproduce.fig10_variants([2]))[0]
+    again = reproduce.train_and_eval(spec, 8, tmp_path / "logs")
+    assert again["reused"] and again["eval"] == json.loads((spec.run_dir / "eval.json").read_text())
+
+
+def test_stats_and_bounds_formats():
+    s = reproduce.stats([1.0, 3.0])
+    assert s["mean"] == 2.0 and s["std"] == pytest.approx(2 ** 0.5) and s["se"] == pytest.approx(1.0)
+    assert reproduce.stats([5.0])["std"] is None and reproduce.stats([])["mean"] is None
+    by_name = {"random": {"return_mean": 2.4}, "oracle": {"return_mean": 80.0}}
+    assert reproduce._policies(by_name) == by_name
+    assert reproduce._policies({"policies": by_name}) == by_name
+    assert reproduce._policies([{"policy": "random", "return_mean": 2.4}]) == {"random": {"policy": "random",
+                                                                                         "return_mean": 2.4}}
+
+
+def test_fig11_stages_split_the_budget():
+    args = reproduce.parse_args(["fig11", "--max-steps", "1000", "--max-time", "60", "--stages", "4"])
+    assert args.env == "traffic" and args.seeds == 2
+    assert reproduce.stage_limits(args, 4) == ([250, 500, 750, 1000], 15.0)
+
+
+def test_fig14_uses_the_papers_noise_values():
+    variants = {v.key: v.flags for v in reproduce.fig14_variants("navigation")}
+    assert variants["none"] == ()
+    assert variants["loss"] == ("--p-loss", "0.5") and variants["noise"] == ("--noise", "0.5")
+    assert variants["jumble"] == ("--p-jumble", "0.5")
+    assert set(variants["all"]) == {"--p-loss", "--noise", "--p-jumble", "0.5"}
+    assert variants["cc0"] == ("--comm-channels", "0")
+
+
+def test_probe_on_an_untrained_traffic_run(tmp_path):
+    cfg = config_from_preset("traffic", {"train.max_steps": 1, "train.workers": 1, "train.envs_per_worker": 2}).check()
+    prepare_run_dir(tmp_path, cfg)
+    run_in_process(cfg, tmp_path, progress=False)
+    result = probe_run(tmp_path, episodes=2)
+    assert result["episodes"] >= 2 and result["env_steps"] > 0
+    assert set(GROUPS) <= set(result)
+    for intent in ("turn", "straight"):
+        group = result[intent]
+        assert group["count"] > 0
+        assert -1.0 <= group["min"] <= group["mean"] <= group["max"] <= 1.0
+        assert 0.0 <= group["std"] <= 1.0

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 import envs
-from a3c2.config import ChannelConfig, Config, ConfigError, ModelConfig, TrainConfig, config_from_preset, set_field
+from a3c2.config import (ChannelConfig, Config, ConfigError, ModelConfig, TrainConfig, channel_overrides,
+                         config_from_preset, set_field)
 from a3c2.evaluation import evaluate as _evaluate
 from a3c2.cli.local_training import prepare_run_dir, run_in_process
 from a3c2.team_builder import EnvShape
@@ -121,9 +122,6 @@ def load_policy(run_dir, greedy: bool = True, seed: int = 0, p_loss: float | Non
 
 def _load(run_dir, p_loss, noise, p_jumble):
     cfg, params, meta = load_run(Path(run_dir))
-    for name, value in (("p_loss", p_loss), ("noise", noise), ("p_jumble", p_jumble)):
-        if value is not None:
-            setattr(cfg.channel, name, value)
-    cfg.check()
+    cfg = channel_overrides(cfg, p_loss, noise, p_jumble)
     team, _ = team_from_run(cfg, params, meta)
     return cfg, team, meta

@@ -177,6 +177,13 @@ class Channel:
         slots = content[..., self._rows, self._slots, :]  # [..., Jr, J-1, CC]
         return slots.flatten(-2)
 
+    def receive_draws(self, sent: torch.Tensor, draws: ChannelDraws) -> torch.Tensor:
+        """``receive`` for one step's numpy draws (acting: the rollout, deployment, a policy)."""
+        as_t = torch.from_numpy
+        return self.receive(sent, as_t(draws.delivered), None if draws.noise is None else as_t(draws.noise),
+                            None if draws.jumbled is None else as_t(draws.jumbled),
+                            None if draws.roles is None else as_t(draws.roles))
+
     def _by_role(self, content: torch.Tensor, delivered: torch.Tensor, roles: torch.Tensor) -> torch.Tensor:
         """[..., Jr, R*CC]: slot k holds what the receiver's role-k neighbour sent (summed if two
         share a role), rc_initial where none was delivered."""

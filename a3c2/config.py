@@ -243,3 +243,14 @@ def set_field(cfg: Config, dotted: str, value) -> None:
     if not hasattr(target, attr):
         raise ConfigError(f"unknown config field {dotted}")
     setattr(target, attr, value)
+
+
+def channel_overrides(cfg: Config, p_loss, noise, p_jumble) -> Config:
+    """Apply evaluation-time channel overrides to a loaded config."""
+    if p_loss is not None:
+        cfg.channel.p_loss = p_loss
+    if noise is not None:
+        cfg.channel.noise = noise
+    if p_jumble is not None:
+        cfg.channel.p_jumble = p_jumble
+    return cfg.check()

@@ -114,7 +114,7 @@ class RolloutCollector:
         bufs = (deliv_buf, noise_buf, jumble_buf, roles_buf)
         self._store_draws(0, self.prev_draws, *bufs)
         # The message arriving at step 0 is recomputed with the parameters this rollout acts with.
-        rc = self._receive(team.messages(torch.from_numpy(self.prev_send_obs)), self.prev_draws)
+        rc = self.channel.receive_draws(team.messages(torch.from_numpy(self.prev_send_obs)), self.prev_draws)
         for t in range(t_max):
             obs_buf[t] = self.obs
             critic_buf[t] = self._critic_input(self.obs)
@@ -142,7 +142,7 @@ class RolloutCollector:
                 self._store_draws(t + 1, draws, *bufs)
             else:
                 self.prev_send_obs, self.prev_draws = self.obs, draws
-            rc = self._receive(sent, draws)
+            rc = self.channel.receive_draws(sent, draws)
             if self.hidden is not None:
                 self.hidden = h
                 self.keep = (self.alive & step.alive & ~step.done[:, None]).astype(np.float32)
@@ -160,13 +160,6 @@ class RolloutCollector:
             episodes=episodes, messages_attempted=attempted, messages_lost=lost,
             roles=as_t(roles_buf) if roles_buf is not None else None,
         )
-
-    def _receive(self, sent: torch.Tensor, draws: ChannelDraws) -> torch.Tensor:
-        return self.channel.receive(
-            sent, torch.from_numpy(draws.delivered),
-            torch.from_numpy(draws.noise) if draws.noise is not None else None,
-            torch.from_numpy(draws.jumbled) if draws.jumbled is not None else None,
-            torch.from_numpy(draws.roles) if draws.roles is not None else None)
 
     @staticmethod
     def _store_draws(t, draws: ChannelDraws, deliv_buf, noise_buf, jumble_buf, roles_buf) -> None:

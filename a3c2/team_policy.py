@@ -64,12 +64,8 @@ class TeamPolicy:
         else:
             draws = draw(self.cfg.channel, self.rng, self.cc, self._graph(graph), self._alive, alive,
                          np.ones(1, bool))
-        rc = self.channel.receive(
-            self._sent if self._sent is not None else torch.zeros(1, j, self.team.message_dim),
-            torch.from_numpy(draws.delivered),
-            torch.from_numpy(draws.noise) if draws.noise is not None else None,
-            torch.from_numpy(draws.jumbled) if draws.jumbled is not None else None,
-            torch.from_numpy(draws.roles) if draws.roles is not None else None)
+        sent = self._sent if self._sent is not None else torch.zeros(1, j, self.team.message_dim)
+        rc = self.channel.receive_draws(sent, draws)
         o = torch.from_numpy(x)
         h = None
         if self._hidden is not None:  # the GRU carries over only for agents present at both steps

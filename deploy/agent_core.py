@@ -12,7 +12,7 @@ computes its own message for step t and picks an action (greedy, or sampled as t
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -164,12 +164,7 @@ class AgentCore:
         c.delivered += int(delivered[0, r].sum())
         if draws.jumbled is not None:
             c.jumbled += int((draws.jumbled[0, r] & (delivered[0, r] > 0)).sum())
-        as_t = torch.from_numpy
-        rc = self.channel.receive(
-            as_t(sent), as_t(delivered), as_t(draws.noise) if draws.noise is not None else None,
-            as_t(draws.jumbled) if draws.jumbled is not None else None,
-            as_t(draws.roles) if draws.roles is not None else None)
-        return rc[0, r]
+        return self.channel.receive_draws(torch.from_numpy(sent), replace(draws, delivered=delivered))[0, r]
 
     def _hidden_for(self, o: Observation) -> torch.Tensor | None:
         # Training carries the GRU state only between consecutive steps of one episode.

@@ -20,6 +20,7 @@ import numpy as np
 
 from deploy.messages import Observation
 from deploy.team_layout import TeamLayout
+from envs.vector import hearing
 
 
 @dataclass
@@ -80,6 +81,7 @@ class WorldCore:
         self.num_agents = len(team.agents)
         self.restricted = restricts_hearing(env)
         self.shared = shares_reward(env)
+        self._index = {a: j for j, a in enumerate(team.agents)}
         self.counters = WorldCounters()
         self.episode = -1
         self.t = 0
@@ -158,18 +160,7 @@ class WorldCore:
         return int(self.miss_action)
 
     def _hearing(self) -> np.ndarray:
-        """[J, J] uint8: 1 where the receiver hears the sender, or the sender's role + 1."""
-        g = np.zeros((self.num_agents, self.num_agents), np.uint8)
-        index = self.team.agents.index
-        if self.team.graph_roles:
-            for receiver, senders in self.env.communication_roles().items():
-                for s, role in senders.items():
-                    g[index(receiver), index(s)] = role + 1
-            return g
-        for receiver, senders in self.env.communication_graph().items():
-            for s in senders:
-                g[index(receiver), index(s)] = 1
-        return g
+        return hearing(self.env, self._index, self.team.graph_roles)
 
     def _book(self, rewards: dict) -> None:
         # As EpisodeBook: absent agents count as 0, a shared team reward counts once.

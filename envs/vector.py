@@ -240,17 +240,22 @@ class ParallelVecEnv(VecEnv):
     def _graph(self) -> np.ndarray | None:
         if not self.has_graph:
             return None
-        g = np.zeros((self.num_envs, self.num_agents, self.num_agents), np.int8)
-        for b, env in enumerate(self.envs):
-            if self.graph_roles:
-                for receiver, senders in env.communication_roles().items():
-                    for s, role in senders.items():
-                        g[b, self._index[receiver], self._index[s]] = role + 1
-                continue
-            for receiver, senders in env.communication_graph().items():
-                for s in senders:
-                    g[b, self._index[receiver], self._index[s]] = 1
+        return np.stack([hearing(env, self._index, self.graph_roles) for env in self.envs])
+
+
+def hearing(env, index: dict[str, int], graph_roles: int) -> np.ndarray:
+    """[J, J] uint8 hears[receiver, sender] of a ParallelEnv now: the sender's role + 1 where the env
+    names roles (``communication_roles()``), else 1 (``communication_graph()``); 0 not heard."""
+    g = np.zeros((len(index), len(index)), np.uint8)
+    if graph_roles:
+        for receiver, senders in env.communication_roles().items():
+            for s, role in senders.items():
+                g[index[receiver], index[s]] = role + 1
         return g
+    for receiver, senders in env.communication_graph().items():
+        for s in senders:
+            g[index[receiver], index[s]] = 1
+    return g
 
 
 def _has_state(env) -> bool:

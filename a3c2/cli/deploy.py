@@ -17,8 +17,7 @@ import torch
 
 import envs
 from a3c2.cli.errors import UserError
-from a3c2.cli.options import channel_overrides
-from a3c2.config import Config, ConfigError
+from a3c2.config import Config, ConfigError, channel_overrides
 from a3c2.keys import validate_name
 from a3c2.team_builder import EnvShape
 from a3c2.trained_team import load_run, team_from_run

@@ -9,8 +9,7 @@ import click
 import torch
 
 from a3c2.cli.errors import UserError
-from a3c2.cli.options import channel_overrides
-from a3c2.config import ConfigError
+from a3c2.config import ConfigError, channel_overrides
 from a3c2.evaluation import evaluate, result_lines
 from a3c2.trained_team import load_run, team_from_run
 import envs

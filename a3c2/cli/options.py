@@ -89,14 +89,3 @@ def apply_options(cfg: Config, env_args, options: dict) -> Config:
         except json.JSONDecodeError:
             cfg.env.kwargs[key] = raw
     return cfg.check()
-
-
-def channel_overrides(cfg: Config, p_loss, noise, p_jumble) -> Config:
-    """Apply evaluation-time channel overrides to a loaded config."""
-    if p_loss is not None:
-        cfg.channel.p_loss = p_loss
-    if noise is not None:
-        cfg.channel.noise = noise
-    if p_jumble is not None:
-        cfg.channel.p_jumble = p_jumble
-    return cfg.check()

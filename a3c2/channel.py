@@ -155,6 +155,8 @@ class Channel:
         """
         if self.rc_dim == 0:
             return sent.new_zeros(*delivered.shape[:-1], 0)
+        if self.cfg.receive == "slots" and jumbled is None and not self.cfg.per_receiver:
+            return self._slots_of_senders(sent, delivered, noise)
         msgs = self._as_received(sent)  # [..., Jr, Js, CC]
         if noise is not None:
             msgs = msgs + noise
@@ -176,6 +178,18 @@ class Channel:
             content = content + (1.0 - d) * init
         slots = content[..., self._rows, self._slots, :]  # [..., Jr, J-1, CC]
         return slots.flatten(-2)
+
+    def _slots_of_senders(self, sent: torch.Tensor, delivered: torch.Tensor, noise: torch.Tensor | None) -> torch.Tensor:
+        """``receive`` for slots without jumble: each slot is one sender's message, so pick the
+        slots first and never build the [..., Jr, Js, CC] grid (the same numbers, a J-th of the work)."""
+        d = delivered[..., self._rows, self._slots].unsqueeze(-1)  # [..., Jr, J-1, 1]
+        msgs = sent[..., self._slots, :]  # [..., Jr, J-1, CC]: slot k of r holds sender others[r, k]
+        if noise is not None:
+            msgs = msgs + noise[..., self._rows, self._slots, :]
+        content = msgs * d
+        if self.cfg.rc_initial:
+            content = content + (1.0 - d) * self.cfg.rc_initial
+        return content.flatten(-2)
 
     def receive_draws(self, sent: torch.Tensor, draws: ChannelDraws) -> torch.Tensor:
         """``receive`` for one step's numpy draws (acting: the rollout, deployment, a policy)."""

@@ -93,7 +93,7 @@ class TrainConfig:
     max_time: float = 0.0
     """stop after this many seconds (0: no limit)"""
     seed: int = 0
-    """base seed; worker i uses seed + 1000 * i"""
+    """base seed of every random stream (a3c2/seeding.py: worker k uses seed + 1000 (k + 1))"""
     log_interval: float = 5.0
     """seconds between metrics lines"""
     checkpoint_interval: int = 500

@@ -13,10 +13,12 @@ from a3c2.team import Team
 
 def rollout_gradients(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig):
     """Gradients of the A3C2 loss as numpy arrays {group: {name: array}}, and statistics."""
-    team.zero_grad(set_to_none=False)
+    params = team.param_list()
+    for p in params:
+        p.grad = None  # backward writes fresh gradients; a parameter it never reaches sends zeros
     parts = a3c2_loss(team, channel, ro, cfg)
     parts.total.backward()
-    norm = torch.nn.utils.clip_grad_norm_(team.parameters(), cfg.max_grad_norm)
+    norm = torch.nn.utils.clip_grad_norm_([p for p in params if p.grad is not None], cfg.max_grad_norm, foreach=True)
     stats = parts.stats()
     stats["loss/grad_norm"] = float(norm)
     return team.grad_arrays(), stats

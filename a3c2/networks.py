@@ -46,7 +46,10 @@ class GroupSpec:
 
 
 class GroupNets(nn.Module):
-    def __init__(self, spec: GroupSpec, size_x: int, message: str = "tanh", actor_gru: bool = False):
+    """One parameter group's actor, critic and communication network (Table 1's sizes)."""
+
+    def __init__(self, spec: GroupSpec, size_x: int, message: str = "tanh", actor_gru: bool = False,
+                 with_critic: bool = True):
         super().__init__()
         self.spec = spec
         self.message = message
@@ -58,7 +61,8 @@ class GroupNets(nn.Module):
             self.actor_head = glorot_mlp([h2, spec.num_actions])
         else:
             self.actor = glorot_mlp([spec.obs_dim + spec.rc_dim, h1, h2, spec.num_actions])
-        self.critic = glorot_mlp([spec.critic_dim, h1, h2, 1])
+        # A deployed agent acts without its critic (a training device only): it is never built.
+        self.critic = glorot_mlp([spec.critic_dim, h1, h2, 1]) if with_critic else None
         self.comm = glorot_mlp([spec.obs_dim, hc, spec.message_dim]) if spec.message_dim > 0 else None
 
     @property

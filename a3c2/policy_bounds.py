@@ -1,4 +1,4 @@
-"""Reference bounds of an environment: a uniformly random policy and a scripted oracle.
+"""Reference bounds of an environment: a uniformly random policy, a scripted team and an oracle.
 
 Both are measured with the episode statistics of ``a3c2 eval`` (``a3c2.cli.evaluate.evaluate``):
 each of the B env copies contributes the same number of episodes (taking the first N episodes
@@ -7,7 +7,9 @@ length mean and the ``env/<metric>`` means of ``a3c2.run_log.mean_metrics``.
 
 A policy here is a callable ``act(vec) -> actions [B, J] int64`` called before every step;
 ``random_policy`` samples each agent's valid actions uniformly, ``oracle_policy`` is the env's
-scripted oracle (``envs.oracles``), which reads the native core's state (``vec.core``).
+scripted oracle (``envs.oracles``), which reads the native core's state (``vec.core``), and
+``scripted_policy`` the env's hand-written team (``envs.scripted_teams``), which knows only what
+a learned team knows (its observations, its teammates' one step late).
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ import numpy as np
 import envs
 from a3c2.run_log import mean_metrics
 from envs.oracles import oracle_for
+from envs.scripted_teams import SCRIPTED_TEAMS
 
-POLICIES = ("random", "oracle")
+POLICIES = ("random", "scripted", "oracle")
 Policy = Callable[[envs.VecEnv], np.ndarray]
 
 
@@ -44,6 +47,22 @@ def oracle_policy(vec: envs.VecEnv) -> Policy:
     return lambda vec: oracle(core)
 
 
+def scripted_policy(vec: envs.VecEnv) -> Policy:
+    """The env's scripted team over its native core (ValueError where it has none)."""
+    core = getattr(vec, "core", None)
+    if core is None or vec.name not in SCRIPTED_TEAMS:
+        raise ValueError(f"{vec.name}: no scripted team here; they exist for the native cores of "
+                         f"{', '.join(SCRIPTED_TEAMS)}")
+    team = SCRIPTED_TEAMS[vec.name](core)
+    return lambda vec: team(core)
+
+
+def make_policy(vec: envs.VecEnv, policy: str, seed: int) -> Policy:
+    if policy == "random":
+        return random_policy(vec, seed)
+    return oracle_policy(vec) if policy == "oracle" else scripted_policy(vec)
+
+
 def run_episodes(vec: envs.VecEnv, act: Policy, episodes: int) -> list[dict]:
     """The records of ``episodes`` episodes of ``act`` on ``vec``; every copy contributes equally."""
     per_copy = -(-episodes // vec.num_envs)
@@ -58,7 +77,7 @@ def run_episodes(vec: envs.VecEnv, act: Policy, episodes: int) -> list[dict]:
 
 def policy_episodes(name: str, policy: str, episodes: int, seed: int = 0, num_envs: int = 16,
                     backend: str | None = None, **kwargs) -> list[dict]:
-    """``episodes`` episode records of the random policy or the oracle on env ``name``.
+    """``episodes`` episode records of one of POLICIES on env ``name``.
 
     The vector is seeded with ``seed`` (copy b with seed + b), the random policy's generator too.
     """
@@ -66,7 +85,7 @@ def policy_episodes(name: str, policy: str, episodes: int, seed: int = 0, num_en
         raise ValueError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
     vec = envs.make_vec(name, min(num_envs, episodes), seed=seed, backend=backend, **kwargs)
     try:
-        act = random_policy(vec, seed) if policy == "random" else oracle_policy(vec)
+        act = make_policy(vec, policy, seed)
         return run_episodes(vec, act, episodes)
     finally:
         vec.close()

@@ -21,6 +21,8 @@ _SKIP = {"env", "return", "length"}
 
 
 class RunLog:
+    """A run's counters, its metrics.jsonl and its progress line, fed by the workers' reports."""
+
     def __init__(self, out_dir: Path | None, max_steps: int, hparams: dict | None = None, progress: bool = True,
                  env_steps: int = 0, agent_steps: int = 0, episodes: int = 0, on_line=None):
         self.out_dir = out_dir

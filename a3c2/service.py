@@ -41,7 +41,7 @@ class PushReply:
 
 @dataclass
 class WorkerReport:
-    """What a worker publishes after each rollout: throughput, episodes and losses."""
+    """What a worker publishes of its rollouts (merged, at most every 0.1 s): throughput, episodes and losses."""
 
     worker: str
     env_steps: int
@@ -50,6 +50,16 @@ class WorkerReport:
     losses: dict[str, float] = field(default_factory=dict)
     messages_attempted: int = 0
     messages_lost: int = 0
+
+    @classmethod
+    def merged(cls, reports: list["WorkerReport"]) -> "WorkerReport":
+        """One report for several rollouts of one worker: counts summed, episodes kept, losses averaged."""
+        keys = dict.fromkeys(k for r in reports for k in r.losses)
+        losses = {k: sum(r.losses[k] for r in reports if k in r.losses) / sum(k in r.losses for r in reports)
+                  for k in keys}
+        return cls(reports[0].worker, sum(r.env_steps for r in reports), sum(r.agent_steps for r in reports),
+                   [e for r in reports for e in r.episodes], losses,
+                   sum(r.messages_attempted for r in reports), sum(r.messages_lost for r in reports))
 
 
 class ParameterService(Protocol):

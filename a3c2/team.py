@@ -46,6 +46,8 @@ PAD_LOGIT = -1e9
 
 
 class Team(torch.nn.Module):
+    """Every group's networks, called on arrays over all J agents (each agent's slice to its group)."""
+
     def __init__(self, cfg: Config, specs: list[GroupSpec], num_agents: int):
         super().__init__()
         self.specs = specs
@@ -59,6 +61,9 @@ class Team(torch.nn.Module):
         self._index = [torch.tensor(s.agents) for s in specs]
         order = np.concatenate([s.agents for s in specs])
         self._inverse = torch.from_numpy(np.argsort(order))
+        # Walking the module tree costs more than a small rollout's arithmetic; the parameters
+        # never change identity (loading copies into them), so they are listed once.
+        self._named = [(g, n, p) for g, nets in self.groups.items() for n, p in nets.named_parameters()]
 
     def messages(self, obs: torch.Tensor) -> torch.Tensor:
         """[..., J, D] -> [..., J, message_dim]."""
@@ -98,19 +103,25 @@ class Team(torch.nn.Module):
         return torch.cat(outs, dim=-1).index_select(-1, self._inverse)
 
     # --- parameters as numpy (the wire and checkpoints see only this) ---------------------
+    def param_list(self) -> list[torch.nn.Parameter]:
+        return [p for _, _, p in self._named]
+
     def param_arrays(self) -> dict[str, dict[str, np.ndarray]]:
-        return {g: {n: p.detach().numpy().copy() for n, p in nets.named_parameters()}
-                for g, nets in self.groups.items()}
+        out: dict[str, dict[str, np.ndarray]] = {g: {} for g in self.groups}
+        for g, n, p in self._named:
+            out[g][n] = p.detach().numpy().copy()
+        return out
 
     def grad_arrays(self) -> dict[str, dict[str, np.ndarray]]:
-        return {g: {n: (p.grad.numpy().copy() if p.grad is not None else np.zeros(p.shape, np.float32))
-                    for n, p in nets.named_parameters()} for g, nets in self.groups.items()}
+        out: dict[str, dict[str, np.ndarray]] = {g: {} for g in self.groups}
+        for g, n, p in self._named:
+            out[g][n] = p.grad.numpy().copy() if p.grad is not None else np.zeros(p.shape, np.float32)
+        return out
 
     def load_param_arrays(self, arrays: dict[str, dict[str, np.ndarray]]) -> None:
         with torch.no_grad():
-            for g, nets in self.groups.items():
-                for n, p in nets.named_parameters():
-                    p.copy_(torch.from_numpy(np.asarray(arrays[g][n])))
+            for g, n, p in self._named:
+                p.copy_(torch.from_numpy(np.asarray(arrays[g][n])))
 
     def shapes(self) -> dict[str, dict[str, tuple[tuple[int, ...], str]]]:
         return {g: {n: (tuple(p.shape), "float32") for n, p in nets.named_parameters()}

@@ -1,36 +1,8 @@
 """Opening Zenoh sessions and the few calls every process makes. The only module of a3c2 that
 imports zenoh: the learning math never sees it.
 
-What Zenoh 1.x (measured on eclipse-zenoh 1.10.2) does when a connection fails, and why the
-options below exist:
-
-* Nobody listening at a connect endpoint. In ``peer`` mode (the default) ``zenoh.open``
-  succeeds after ~0.5 s and keeps retrying in the background forever, so a worker would hang
-  waiting for replies. In ``client`` mode it fails at once with
-  ``ZError("Unable to connect to any of [Single(tcp/...)]!")`` (client defaults:
-  ``connect/timeout_ms = 0``, ``exit_on_failure = true``). ``connect_timeout_s`` sets
-  ``connect/timeout_ms`` and ``exit_on_failure`` for every mode, so open retries for that long
-  and then fails with ``"... Timeout!"`` (``exit_on_failure`` alone in peer mode, with the
-  peer default ``timeout_ms = -1``, blocks forever).
-* Refused user/password (``transport/auth/usrpwd``). The error raised is the *same*
-  ``"Unable to connect to any of [...]"``: the cause appears only in Zenoh's own log
-  (``Received a close message (reason GENERIC) in response to an OpenSyn``; a connector with
-  no credentials at all gets ``... in response to an InitSyn``). In peer mode without
-  ``connect_timeout_s``, wrong credentials again open a session that silently never connects.
-  ``open_session`` therefore probes each tcp/tls connect endpoint itself: if the TCP connection
-  is refused nobody listens there; if it is accepted, the listener refused the Zenoh handshake,
-  which is what wrong or missing credentials look like.
-* A listen endpoint already in use fails at open: ``"Can not create a new TCP listener bound
-  to tcp/...: Address already in use"``. An unknown protocol fails at open:
-  ``"Unicast not supported for foo protocol"``.
-
-* Queries: with the default consolidation a reply is held back until the queryable drops the
-  query, so ``query`` asks for ``ConsolidationMode.NONE``. A query nobody answers in time ends
-  with an error reply whose payload is ``b"Timeout"`` (made by Zenoh, see ``_is_timeout``); a
-  query no queryable matches ends at once with no reply at all.
-
-Zenoh messages end with the Rust source location (``at /root/.cargo/...rs:447.``), and some
-span lines; ``TransportError`` carries one cleaned line that a CLI prints with exit code 2.
+How Zenoh behaves when a connection fails, and why the options here exist (connect timeouts,
+the endpoint probe, consolidation NONE, cleaned error lines): docs/ZENOH.md.
 """
 
 from __future__ import annotations

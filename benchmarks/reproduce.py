@@ -14,8 +14,8 @@ What each figure shows:
   over seeds with a band of one standard deviation; ``OUT/fig10-ENV-METRIC.png`` the env's key
   metric the same way. ``OUT/fig10-ENV.md`` / ``.json`` tabulate per CC the greedy ``a3c2 eval``
   return and key metric of the final checkpoints (mean ± std over seeds, standard error), the
-  env steps and wall time per run, and the random and oracle policies of ``a3c2 bounds`` where
-  that command exists (also drawn as dashed lines).
+  env steps and wall time per run, and the reference policies of ``a3c2 bounds`` (random, the
+  scripted team where the env has one, the oracle), also drawn as dashed lines.
 - **fig14**: the preset (its own CC) with a noiseless channel, P_loss = 0.5, Gaussian noise
   0.5, P_jumble = 0.5, all three together, and CC = 0 (Section 5.4's values); the same outputs
   as ``fig14-ENV.*``, plus a dashed line at the noiseless runs' final training return (the
@@ -132,7 +132,7 @@ def logging_flags(args) -> tuple[str, ...]:
 def run_specs(args, variants: list[Variant]) -> list[RunSpec]:
     specs = []
     for variant in variants:
-        for seed in range(1, args.seeds + 1):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             flags = ("--preset", args.env, *variant.flags, "--seed", str(seed), *budget_flags(args),
                      *logging_flags(args))
             if args.in_process:
@@ -492,7 +492,7 @@ def plot_fig11(populations: list[dict], out: Path) -> None:
 def fig11(args) -> int:
     if args.env != "traffic":
         raise SystemExit("fig11 is the Traffic protocol: --env traffic")
-    seeds = list(range(1, args.seeds + 1))
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     logs = args.out / "logs"
     say(f"fig11 on traffic: {len(seeds)} populations x {args.stages} stages, {args.jobs} at a time")
     results, failures = run_all([lambda s=s: population(s, args, args.stages, logs) for s in seeds], args.jobs,
@@ -520,7 +520,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("figure", choices=("fig10", "fig11", "fig14"))
     ap.add_argument("--env", choices=preset_names(), default=None,
                     help="the preset to reproduce on (fig11: traffic, its default)")
-    ap.add_argument("--seeds", type=int, default=None, help="seeds 1..K (default 3; fig11: 2 populations)")
+    ap.add_argument("--seeds", type=int, default=None, help="K seeds from --first-seed on (default 3; fig11: 2 populations)")
+    ap.add_argument("--first-seed", type=int, default=1, help="the first seed (fig11: more populations beside earlier ones)")
     ap.add_argument("--max-time", type=float, default=None, help="seconds of training per run (fig11: per population)")
     ap.add_argument("--max-steps", type=int, default=None, help="env steps per run (fig11: per population)")
     ap.add_argument("--out", type=Path, default=Path("runs/reproduce"))

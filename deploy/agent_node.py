@@ -5,8 +5,10 @@ liveliness token, then declares its own (the world counts it in from then on). P
 it gathers the teammates' messages for the previous step (best effort: what arrived, plus a
 bounded wait for those whose senders acted in time), lets the core build the input and choose,
 then publishes its message for this step (best effort, dropped on congestion) and its action.
-It stops on the run's stop publication, or when the world's token goes away, and sends its
-channel statistics to the world on its action key before leaving.
+It stops on the run's stop publication, or when the world's token has been gone for
+``world_grace_s`` (a partition longer than Zenoh's lease looks the same as a world that ended;
+the world counts the node in again when it is back), and sends its channel statistics to the
+world on its action key before leaving.
 
 Timing model: the world is the clock. A teammate publishes its step-t message before its step-t
 action, and the world publishes step t + 1 only after it has the actions (or the deadline
@@ -46,10 +48,7 @@ class AgentNodeOptions:
     mode: str | None = None
     msg_wait_s: float = 0.02
     start_timeout_s: float = 60.0
-
-
-def agent_seed(base: int, agent: int) -> int:
-    return base + 1000 * (agent + 1)
+    world_grace_s: float = 0.0  # how long a world whose token went may take to come back
 
 
 class AgentNode:
@@ -58,7 +57,7 @@ class AgentNode:
         self.team = core.team
         self.name = self.team.agents[core.agent]
         self.keys = RunKeys(options.run)
-        self.inbox: Inbox[Observation] = Inbox(self.name, options.run, self._observation)
+        self.inbox: Inbox[Observation] = Inbox(self.name, options.run, self._observation, options.world_grace_s)
         self._decoded: dict[int, tuple[Arrival, Message | None]] = {}  # id(arrival) -> decoded
 
     def run(self) -> Report:
@@ -77,7 +76,8 @@ class AgentNode:
                 token.undeclare()
                 time.sleep(0.05)  # let the report leave before the session closes
         if self.inbox.world_lost and not self.inbox.stopped:
-            raise NodeError(f"agent {self.name}: the world node of run {o.run} went away")
+            raise NodeError(f"agent {self.name}: the world node of run {o.run} went away"
+                            + (f" and did not come back within {o.world_grace_s:g} s" if o.world_grace_s else ""))
         return report
 
     def report(self) -> Report:

@@ -47,8 +47,10 @@ class Inbox(Generic[Obs]):
     """``read_observation`` turns a payload into an observation, or None for a malformed one
     (it does its own counting)."""
 
-    def __init__(self, me: str, run: str, read_observation: Callable[[bytes], Obs | None]):
+    def __init__(self, me: str, run: str, read_observation: Callable[[bytes], Obs | None],
+                 world_grace_s: float = 0.0):
         self.me, self.run, self._read_observation = me, run, read_observation
+        self.world_grace_s = world_grace_s
         # One lock, two conditions: a teammate's message must not wake a main loop that waits
         # for its observation (with 40 nodes that is ~40 needless wake-ups per message).
         lock = threading.Lock()
@@ -58,7 +60,7 @@ class Inbox(Generic[Obs]):
         self._msgs: dict[str, tuple[Arrival, ...]] = {}  # sender -> newest first
         self.stopped = False
         self.world_seen = False
-        self.world_lost = False
+        self._world_gone_since: float | None = None  # time.monotonic() its token went; None while it is there
 
     # --- Zenoh callbacks ----------------------------------------------------------------------
     def on_observation(self, sample) -> None:
@@ -94,12 +96,23 @@ class Inbox(Generic[Obs]):
         with self._cond:
             if sample.kind == zenoh.SampleKind.PUT:
                 self.world_seen = True
-            else:
-                self.world_lost = True
+                self._world_gone_since = None
+            elif self._world_gone_since is None:
+                self._world_gone_since = time.monotonic()
             self._cond.notify_all()
             self._news.notify_all()
 
     # --- main loop ------------------------------------------------------------------------------
+    @property
+    def world_lost(self) -> bool:
+        """The world's token has been gone ``world_grace_s``. Across hosts that is either a world
+        that ended or a partition longer than Zenoh's lease (10 s), which drops the session on
+        both sides just the same; a world that comes back sooner is carried on with (its token
+        returns when the session is rebuilt). The main loop's waits are bounded, so it notices
+        the grace running out within one of them."""
+        gone = self._world_gone_since
+        return gone is not None and time.monotonic() - gone >= self.world_grace_s
+
     @property
     def done(self) -> bool:
         return self.stopped or self.world_lost

@@ -121,6 +121,8 @@ class Deployment:
             "--seed", str(o.seed), "--sample" if not o.greedy else "--greedy",
             "--p-loss", repr(c.p_loss), "--noise", repr(c.noise), "--p-jumble", repr(c.p_jumble),
             "--msg-wait", repr(o.msg_wait_s * 1000), "--start-timeout", repr(o.start_timeout_s),
+            # The world is this process, on this machine: when its token goes, it has ended.
+            "--world-grace", "0",
         ]
 
     def _spawn(self, name: str) -> subprocess.Popen:

@@ -48,9 +48,7 @@ def group_of(cfg: Config, shape: EnvShape, agent: int) -> GroupSpec:
 
 
 def acting_networks(cfg: Config, spec: GroupSpec) -> GroupNets:
-    nets = GroupNets(spec, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru)
-    del nets.critic  # built by the constructor, never loaded or used here
-    return nets
+    return GroupNets(spec, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru, with_critic=False)
 
 
 def load_acting_params(nets: GroupNets, group: str, params: dict) -> None:

@@ -12,9 +12,9 @@ from __future__ import annotations
 import time
 
 from a3c2.config import Config
+from a3c2.seeding import stream_seed
 from a3c2.team_builder import EnvShape
 from deploy.agent_core import AgentCore
-from deploy.agent_node import agent_seed
 from deploy.messages import (Action, Message, decode_from_agent, decode_msg, decode_observation,
                              encode_action, encode_msg, encode_observation)
 from deploy.policy import policy_from_params
@@ -27,7 +27,7 @@ RUN = "serial"
 
 def serial_agents(cfg: Config, params: dict, team, seed: int, greedy: bool) -> dict[int, AgentCore]:
     shape = EnvShape.probe(cfg)
-    return {j: AgentCore(cfg, team, j, policy_from_params(cfg, shape, j, params), agent_seed(seed, j), greedy)
+    return {j: AgentCore(cfg, team, j, policy_from_params(cfg, shape, j, params), stream_seed(seed, j), greedy)
             for j in range(len(team.agents))}
 
 

@@ -51,6 +51,7 @@ class WorldNode:
         self._declared: list = []
         self._obs_pubs: dict[int, zenoh.Publisher] = {}
         self._stopping = False
+        self.stop_requested = False  # set by request_stop (a signal handler): end the run early
 
     # --- session ---------------------------------------------------------------------------------
     def open(self) -> "WorldNode":
@@ -96,20 +97,34 @@ class WorldNode:
         return set(self.present)
 
     # --- episodes ----------------------------------------------------------------------------------
+    def request_stop(self) -> None:
+        """End the run after the step under way (safe from a signal handler): ``run`` returns
+        the episodes finished by then; the one under way is left out."""
+        self.stop_requested = True
+
     def run(self, episodes: int, on_step=None) -> WorldRun:
-        """Run ``episodes`` episodes; ``on_step(world, episode, step)`` is called before each step."""
+        """Run ``episodes`` episodes (fewer after ``request_stop``); ``on_step(world, episode,
+        step)`` is called before each step."""
         start = time.monotonic()
-        for _ in range(episodes):
-            self.core.begin_episode()
-            end = None
-            while end is None:
-                if on_step is not None:
-                    on_step(self, self.core.episode, self.core.t)
-                end = self._step()
-            self.record.episodes.append(end)
+        finished = len(self.record.episodes) + episodes
+        while len(self.record.episodes) < finished and not self.stop_requested:
+            end = self._episode(on_step)
+            if end is not None:
+                self.record.episodes.append(end)
         self.record.wall_s = time.monotonic() - start
         self.record.steps = self.core.counters.steps
         return self.record
+
+    def _episode(self, on_step) -> EpisodeEnd | None:
+        """One episode, or None when a stop is requested before it ends."""
+        self.core.begin_episode()
+        while not self.stop_requested:
+            if on_step is not None:
+                on_step(self, self.core.episode, self.core.t)
+            end = self._step()
+            if end is not None:
+                return end
+        return None
 
     def _step(self) -> EpisodeEnd | None:
         self._drain()

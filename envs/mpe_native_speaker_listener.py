@@ -25,6 +25,14 @@ DIM_C = 3
 LANDMARK_COLORS = np.array([[0.65, 0.15, 0.15], [0.15, 0.65, 0.15], [0.15, 0.15, 0.65]])
 
 
+def listener_metrics(final_dist: float, reach: float, reached_any: bool) -> dict:
+    """Every reading of Table 2's Cooperative Communication numbers (both backends build their
+    record here): the final distance, its square (MPE's reward is minus the squared distance),
+    whether it ends within reach, and whether it was within reach after any step."""
+    return {"final_dist": final_dist, "final_sq_dist": final_dist * final_dist,
+            "reached": float(final_dist < reach), "reached_any": float(reached_any)}
+
+
 class SpeakerListenerCore(MPECore):
     name = "mpe-speaker-listener"
     shared_reward = True
@@ -47,6 +55,7 @@ class SpeakerListenerCore(MPECore):
         self.goal = np.zeros(num_envs, np.int64)  # the landmark the listener must reach
         self.word = np.full(num_envs, -1, np.int64)  # the speaker's comm state, -1 = zeros
         self._reach = AGENT_SIZE + LANDMARK_SIZE
+        self._reached_any = np.zeros(num_envs, bool)
         self._copies = np.arange(num_envs)
         self.reset_copies(np.arange(num_envs))
 
@@ -63,6 +72,7 @@ class SpeakerListenerCore(MPECore):
 
     def _start_episodes(self, idx):
         self.word[idx] = -1
+        self._reached_any[idx] = False
 
     def _goal_pos(self) -> np.ndarray:
         """[2, B]: the goal landmark's position."""
@@ -74,6 +84,7 @@ class SpeakerListenerCore(MPECore):
         self.word = actions[:, 0].astype(np.int64)  # the speaker neither moves nor is silent: action = word
         d = self.pos[1] - self._goal_pos()
         reward = -(np.square(d[0]) + np.square(d[1]))  # -(squared distance listener to goal)
+        self._reached_any |= self.distance(self.pos[1], self._goal_pos()) < self._reach
         done, truncated = self._end(None)
         return StepResult(np.repeat(reward[:, None], 2, axis=1), self._agent_done(done), done, truncated)
 
@@ -90,4 +101,4 @@ class SpeakerListenerCore(MPECore):
 
     def episodes_metrics(self, idx):
         d = self.distance(self.pos[1, :, idx].T, self._goal_pos()[:, idx])  # the adapter's distance()
-        return [{"final_dist": x, "reached": float(x < self._reach)} for x in d.tolist()]
+        return [listener_metrics(x, self._reach, bool(r)) for x, r in zip(d.tolist(), self._reached_any[idx].tolist())]

@@ -31,6 +31,15 @@ def check_reward(reward: str) -> None:
         raise ValueError(f"mpe-spread: reward must be one of {', '.join(REWARDS)}, got {reward!r}")
 
 
+def spread_metrics(n: int, mean: float, final: float, collisions: int, steps: int, occupied: int) -> dict:
+    """Every reading of Table 2's Cooperative Navigation numbers, from one episode's counts (both
+    backends build their record here, so they agree by construction)."""
+    return {"min_dist_sum": mean, "final_min_dist_sum": final,
+            "min_dist_per_landmark": mean / n, "final_min_dist_per_landmark": final / n,
+            "collisions": collisions, "collisions_benchmark": steps * n + 2 * collisions,
+            "occupied_final": occupied}
+
+
 class SpreadCore(MPECore):
     name = "mpe-spread"
 
@@ -65,6 +74,7 @@ class SpreadCore(MPECore):
         self._contact = AGENT_SIZE + AGENT_SIZE
         self._not_self = ~np.eye(N, dtype=bool)[:, :, None]
         self._min_dist_total = np.zeros(num_envs)
+        self._min_dist_final = np.zeros(num_envs)
         self._collisions = np.zeros(num_envs, np.int64)
         self.reset_copies(np.arange(num_envs))
 
@@ -74,6 +84,7 @@ class SpreadCore(MPECore):
 
     def _start_episodes(self, idx):
         self._min_dist_total[idx] = 0.0
+        self._min_dist_final[idx] = 0.0
         self._collisions[idx] = 0
 
     def _closest(self) -> np.ndarray:
@@ -96,7 +107,8 @@ class SpreadCore(MPECore):
         else:
             rewards = team * (1 - self.local_ratio) + local * self.local_ratio
         # The adapter's metric sums each copy's row (numpy's pairwise sum from 8 landmarks on).
-        self._min_dist_total += np.ascontiguousarray(closest.T).sum(axis=1)
+        self._min_dist_final = np.ascontiguousarray(closest.T).sum(axis=1)
+        self._min_dist_total += self._min_dist_final
         self._collisions += touching.sum(axis=(0, 1)) // 2
         done, truncated = self._end((closest < CAPTURE_RADIUS).all(axis=0))
         return StepResult(self._per_copy(rewards), self._agent_done(done), done, truncated)
@@ -115,8 +127,11 @@ class SpreadCore(MPECore):
 
     def episodes_metrics(self, idx):
         steps = self.t[idx]
-        mean = self._min_dist_total[idx] / np.maximum(steps, 1)
-        if not steps.all():  # no step to average over yet: the initial state's value (as the adapter)
-            first = idx[steps == 0]
-            mean[steps == 0] = np.ascontiguousarray(self._closest()[:, first].T).sum(axis=1)
-        return [{"min_dist_sum": m, "collisions": c} for m, c in zip(mean.tolist(), self._collisions[idx].tolist())]
+        closest = self._closest()[:, idx]
+        final = self._min_dist_final[idx].copy()
+        if not steps.all():  # no step yet: the initial state's value (as the adapter)
+            final[steps == 0] = np.ascontiguousarray(closest[:, steps == 0].T).sum(axis=1)
+        mean = np.where(steps > 0, self._min_dist_total[idx] / np.maximum(steps, 1), final)
+        occupied = (closest < CAPTURE_RADIUS).sum(axis=0)
+        return [spread_metrics(self.N, m, f, c, n, o) for m, f, c, n, o in zip(
+            mean.tolist(), final.tolist(), self._collisions[idx].tolist(), steps.tolist(), occupied.tolist())]

@@ -14,9 +14,10 @@ can reach the listener is A3C2's learned communication.
 | reward | mpe2's: -(squared distance listener to goal landmark), the same for both
   (``shared_reward``) |
 | end | truncated after ``max_cycles`` steps (25) |
-| metrics | ``final_dist``: listener's distance to the goal landmark after the last step;
+| metrics | Table 2's readings (``listener_metrics``): ``final_dist``: listener's distance to the
+  goal landmark after the last step; ``final_sq_dist``: its square (the scale of MPE's reward);
   ``reached``: 1.0 if ``final_dist`` < listener size + landmark size (0.075 + 0.04 = 0.115),
-  else 0.0 |
+  else 0.0; ``reached_any``: 1.0 if that held after any step of the episode |
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from __future__ import annotations
 from mpe2.simple_speaker_listener.simple_speaker_listener import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter, distance
+from envs.mpe_native_speaker_listener import listener_metrics
 
 
 class SpeakerListenerEnv(MPEAdapter):
@@ -38,8 +40,18 @@ class SpeakerListenerEnv(MPEAdapter):
                          builtin_comm=builtin_comm, comm_entries={"listener_0": raw.world.dim_c},
                          silent_actions={"speaker_0": 1})
 
-    def episode_metrics(self) -> dict:
+    def _reach(self) -> tuple[float, float]:
+        """(the listener's distance to the goal landmark now, the distance that counts as reached)."""
         speaker, listener = self.world.agents
-        goal = speaker.goal_b
-        d = distance(listener, goal)
-        return {"final_dist": d, "reached": float(d < listener.size + goal.size)}
+        return distance(listener, speaker.goal_b), listener.size + speaker.goal_b.size
+
+    def _start_episode(self) -> None:
+        self._reached_any = False
+
+    def _after_step(self) -> None:
+        d, reach = self._reach()
+        self._reached_any |= d < reach
+
+    def episode_metrics(self) -> dict:
+        d, reach = self._reach()
+        return listener_metrics(d, reach, self._reached_any)

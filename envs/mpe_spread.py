@@ -13,9 +13,14 @@
   the sum over agents of (global + local), N * global - 2 * (colliding pairs); local_ratio is
   not used (``shared_reward``) |
 | end | truncated after ``max_cycles`` steps (25); mpe2's ``terminate_on_success`` ends it early |
-| metrics | ``min_dist_sum``: mean over the episode's steps (the state after each step, not the
-  initial one) of sum over landmarks of min over agents of the distance; ``collisions``:
-  number of (unordered agent pair, step) with distance < sum of sizes (0.3), after each step |
+| metrics | Table 2's readings (``spread_metrics``): ``min_dist_sum``: mean over the episode's steps
+  (the state after each step, not the initial one) of sum over landmarks of min over agents of
+  the distance; ``final_min_dist_sum``: that sum after the last step; ``min_dist_per_landmark``,
+  ``final_min_dist_per_landmark``: both / N; ``collisions``: number of (unordered agent pair,
+  step) with distance < sum of sizes (0.3), after each step; ``collisions_benchmark``: what
+  summing MADDPG's ``benchmark_data`` over steps and agents gives (every agent collides with
+  itself: steps * N + 2 * collisions); ``occupied_final``: landmarks with an agent within 0.1
+  after the last step |
 
 Scenario arguments (``curriculum``, ``num_agent_neighbors``, ...) pass through to mpe2.
 """
@@ -27,7 +32,7 @@ import numpy as np
 from mpe2.simple_spread.simple_spread import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter
-from envs.mpe_native_spread import check_reward
+from envs.mpe_native_spread import CAPTURE_RADIUS, check_reward, spread_metrics
 
 
 class SpreadEnv(MPEAdapter):
@@ -53,6 +58,7 @@ class SpreadEnv(MPEAdapter):
         self._steps = 0
         self._min_dist_total = 0.0
         self._collisions = 0
+        self._last = None
 
     def _after_step(self) -> None:
         min_dist_sum, collisions = self._now()
@@ -70,22 +76,28 @@ class SpreadEnv(MPEAdapter):
         team = len(self.possible_agents) * (0.0 - min_dist_sum) - 2.0 * pairs
         return {a: team for a in acted}
 
+    def _closest(self) -> np.ndarray:
+        """[landmarks]: the closest agent's distance to each landmark, now (mpe2's formula)."""
+        pos = np.array([a.state.p_pos for a in self.world.agents])
+        landmarks = np.array([lm.state.p_pos for lm in self.world.landmarks])
+        return np.sqrt(np.sum(np.square(pos[:, None, :] - landmarks[None, :, :]), axis=-1)).min(axis=0)
+
     def _now(self) -> tuple[float, int]:
         """(sum over landmarks of the closest agent's distance, colliding agent pairs), now.
 
         One array computation: mpe2's per-pair calls cost about 15% of a step. The formulas are
         those of mpe2's reward and ``is_collision``.
         """
-        w = self.world
-        pos = np.array([a.state.p_pos for a in w.agents])
-        landmarks = np.array([lm.state.p_pos for lm in w.landmarks])
-        to_landmarks = np.sqrt(np.sum(np.square(pos[:, None, :] - landmarks[None, :, :]), axis=-1))
+        pos = np.array([a.state.p_pos for a in self.world.agents])
         apart = np.sqrt(np.sum(np.square(pos[:, None, :] - pos[None, :, :]), axis=-1))
         touching = np.triu(apart < self._contact, k=1)
-        return float(to_landmarks.min(axis=0).sum()), int(touching.sum())
+        return float(self._closest().sum()), int(touching.sum())
 
     def episode_metrics(self) -> dict:
         # Before any step there is no step to average over: report the initial state instead.
-        mean = self._min_dist_total / self._steps if self._steps else self._now()[0]
-        return {"min_dist_sum": float(mean), "collisions": int(self._collisions)}
+        final = self._last[0] if self._last is not None else self._now()[0]
+        mean = self._min_dist_total / self._steps if self._steps else final
+        occupied = int((self._closest() < CAPTURE_RADIUS).sum())
+        return spread_metrics(len(self.possible_agents), float(mean), float(final), int(self._collisions),
+                              self._steps, occupied)
 

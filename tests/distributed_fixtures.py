@@ -75,9 +75,13 @@ class Processes:
         self.started: list[Proc] = []
 
     def start(self, name: str, *args: str, **popen_kwargs) -> Proc:
+        return self.start_argv(name, [*A3C2, *args], **popen_kwargs)
+
+    def start_argv(self, name: str, argv: list[str], **popen_kwargs) -> Proc:
+        """Any command line (e.g. one wrapped in ``ip netns exec``), kept and killed like the rest."""
         out, err = self.directory / f"{name}.out", self.directory / f"{name}.err"
         with open(out, "wb") as o, open(err, "wb") as e:
-            popen = subprocess.Popen([*A3C2, *args], stdout=o, stderr=e, stdin=subprocess.DEVNULL, **popen_kwargs)
+            popen = subprocess.Popen(argv, stdout=o, stderr=e, stdin=subprocess.DEVNULL, **popen_kwargs)
         proc = Proc(name, popen, out, err)
         self.started.append(proc)
         return proc

@@ -231,7 +231,8 @@ def test_bounds_takes_the_presets_env_arguments():
     ([], "exactly one of --preset and --env"),
     (["--preset", "navigation", "--env", "navigation"], "exactly one of --preset and --env"),
     (["--env", "navigation", "--env-arg", "size=0"], "navigation"),
-    (["--env", "mpe-tag", "--env-arg", "backend=mpe2"], "no oracle"),
+    (["--env", "mpe-tag", "--env-arg", "backend=mpe2", "--policy", "oracle"], "no oracle"),
+    (["--env", "navigation", "--policy", "scripted"], "no scripted"),
 ])
 def test_bounds_user_errors_are_one_line_and_exit_2(args, needle):
     res = CliRunner().invoke(main, ["bounds", *args, "--episodes", "2"])

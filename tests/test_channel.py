@@ -53,6 +53,22 @@ def test_slots_in_agent_order_with_rc_initial_for_missing():
     assert rc.tolist() == [[3, 4, -1, -1], [1, 2, 5, 6], [1, 2, 3, 4]]
 
 
+@pytest.mark.parametrize("rc_initial, with_noise", [(0.0, False), (-1.0, True)])
+def test_slot_receive_picks_slots_first_with_the_same_values_and_gradients(rc_initial, with_noise):
+    # Without jumble, slots are read straight from the senders; with a jumble record of all
+    # False the channel takes its general path over the whole receiver x sender grid.
+    gen = torch.Generator().manual_seed(0)
+    ch = Channel(cfg(rc_initial=rc_initial, noise=0.3 if with_noise else 0.0), 4, 3)
+    sent = torch.randn(2, 5, 4, 3, generator=gen, requires_grad=True)
+    delivered = (torch.rand(2, 5, 4, 4, generator=gen) < 0.6).float()
+    noise = torch.randn(2, 5, 4, 4, 3, generator=gen) if with_noise else None
+    fast = ch.receive(sent, delivered, noise)
+    (g_fast,) = torch.autograd.grad((fast * torch.arange(fast.numel()).view_as(fast)).sum(), sent)
+    general = ch.receive(sent, delivered, noise, torch.zeros(2, 5, 4, 4, dtype=torch.bool))
+    (g_general,) = torch.autograd.grad((general * torch.arange(general.numel()).view_as(general)).sum(), sent)
+    assert torch.equal(fast, general) and torch.equal(g_fast, g_general)
+
+
 def test_noise_is_added_to_delivered_content_only():
     ch = Channel(cfg(noise=1.0), 3, 1)
     sent = torch.zeros(3, 1)

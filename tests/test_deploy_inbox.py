@@ -1,6 +1,9 @@
 """The agent node's inbox: what its Zenoh callbacks keep for the main loop."""
 
+import time
 from types import SimpleNamespace
+
+import zenoh
 
 from deploy.inbox import Inbox
 
@@ -47,3 +50,32 @@ def test_an_observation_freezes_the_message_slots_of_its_arrival():
     _, frozen = inbox.next_observation(0.1)
     assert [a.payload for a in frozen["agent_1"]] == [b"m1"]
     assert [a.payload for a in inbox.messages("agent_1")] == [b"m2", b"m1"]  # two slots, newest first
+
+
+def world_token(kind):
+    return SimpleNamespace(kind=kind)
+
+
+def test_a_world_whose_token_goes_ends_the_node_at_once_without_a_grace():
+    inbox, _ = reading_inbox()
+    inbox.on_world_liveliness(world_token(zenoh.SampleKind.PUT))
+    assert not inbox.done
+    inbox.on_world_liveliness(world_token(zenoh.SampleKind.DELETE))
+    assert inbox.world_lost and inbox.done and inbox.next_observation(0.01) is None
+
+
+def test_a_world_back_within_the_grace_is_carried_on_with_and_one_gone_longer_ends_the_node():
+    """A partition longer than Zenoh's lease takes the world's token away until the session is
+    rebuilt: within ``world_grace_s`` that is not the end of the run."""
+    inbox = Inbox("agent_0", "r", lambda payload: payload.decode(), world_grace_s=0.2)
+    inbox.on_world_liveliness(world_token(zenoh.SampleKind.PUT))
+    inbox.on_world_liveliness(world_token(zenoh.SampleKind.DELETE))
+    assert not inbox.done and inbox.next_observation(0.05) is None  # still waiting for it
+    inbox.on_world_liveliness(world_token(zenoh.SampleKind.PUT))
+    inbox.on_observation(sample(b"obs after the partition"))
+    assert inbox.next_observation(0.25) == ("obs after the partition", {}) and not inbox.done
+    inbox.on_world_liveliness(world_token(zenoh.SampleKind.DELETE))
+    gone_at = time.monotonic()
+    while not inbox.done and time.monotonic() < gone_at + 5:  # the main loop's bounded waits
+        assert inbox.next_observation(0.05) is None
+    assert inbox.done and time.monotonic() - gone_at >= 0.2

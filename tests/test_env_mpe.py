@@ -273,6 +273,16 @@ def test_spread_metrics_and_reward_by_hand():
     assert collisions >= 1
     assert m["collisions"] == collisions
     assert m["min_dist_sum"] == pytest.approx(np.mean(sums))
+    assert m["final_min_dist_sum"] == pytest.approx(sums[-1])
+    assert m["min_dist_per_landmark"] == pytest.approx(np.mean(sums) / 3)
+    assert m["final_min_dist_per_landmark"] == pytest.approx(sums[-1] / 3)
+    # MADDPG's benchmark_data: each agent counts every agent it touches, itself included.
+    assert m["collisions_benchmark"] == 3 * 3 + 2 * collisions
+    assert m["occupied_final"] == int((d.min(axis=0) < 0.1).sum())
+    w.agents[2].state.p_pos = w.landmarks[1].state.p_pos + np.array([0.05, 0.0])  # occupy landmark 1
+    occupied = env.episode_metrics()["occupied_final"]
+    assert occupied >= 1 and occupied == int((np.linalg.norm(
+        np.array([a.state.p_pos for a in w.agents])[:, None] - lms[None], axis=-1).min(axis=0) < 0.1).sum())
 
 
 def test_speaker_listener_metrics_by_hand():
@@ -281,12 +291,18 @@ def test_speaker_listener_metrics_by_hand():
     speaker, listener = env.world.agents
     _, rewards, *_ = env.step({"speaker_0": 0, "listener_0": 2})
     d = dist(listener, speaker.goal_b)
-    assert env.episode_metrics() == {"final_dist": pytest.approx(d), "reached": float(d < 0.115)}
+    assert d > 0.115
+    assert env.episode_metrics() == {"final_dist": pytest.approx(d), "final_sq_dist": pytest.approx(d * d),
+                                     "reached": 0.0, "reached_any": 0.0}
     assert rewards["speaker_0"] == rewards["listener_0"] == pytest.approx(-d * d)
     listener.state.p_pos = speaker.goal_b.state.p_pos + np.array([0.1, 0.0])
     listener.state.p_vel = np.zeros(2)
     env.step({"speaker_0": 0, "listener_0": 0})
-    assert env.episode_metrics() == {"final_dist": pytest.approx(0.1), "reached": 1.0}
+    assert env.episode_metrics() == {"final_dist": pytest.approx(0.1), "final_sq_dist": pytest.approx(0.01),
+                                     "reached": 1.0, "reached_any": 1.0}
+    listener.state.p_pos = speaker.goal_b.state.p_pos + np.array([0.5, 0.0])
+    env.step({"speaker_0": 0, "listener_0": 0})  # left again: reached at some step, not at the end
+    assert env.episode_metrics()["reached"] == 0.0 and env.episode_metrics()["reached_any"] == 1.0
 
 
 def test_reference_metrics_by_hand():

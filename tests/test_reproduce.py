@@ -41,8 +41,8 @@ def test_fig10_table_holds_the_measured_numbers(tmp_path):
         assert f"| CC={cc} | 1 | {measured['return_mean']:.2f} | {measured['env/found']:.2f} |" in md
     from a3c2.cli import main as cli
 
-    if "bounds" in cli.commands:  # `a3c2 bounds` where it exists: both policies, in the table and the figure
-        assert set(table["bounds"]) == {"random", "oracle"}
+    if "bounds" in cli.commands:  # `a3c2 bounds` where it exists: every policy, in the table and the figure
+        assert set(table["bounds"]) == {"random", "scripted", "oracle"}
         assert table["plot_lines"] == {name: b["return_mean"] for name, b in table["bounds"].items()}
         assert f"| random policy | – | {table['bounds']['random']['return_mean']:.2f} |" in md
     # Resumable: a run whose directory holds its eval json is not trained again.

@@ -7,6 +7,7 @@ loop runs on a thread beside the server core or in its own process over Zenoh.
 from __future__ import annotations
 
 import threading
+import time
 from concurrent.futures import Future, ThreadPoolExecutor
 
 import torch
@@ -18,8 +19,14 @@ from a3c2.rollout import RolloutCollector
 from a3c2.service import GradientPush, ParameterService, PushReply, WorkerReport
 from a3c2.team_builder import EnvShape, build_channel, build_team
 
+# Statistics go out at most this often: a small rollout takes a few milliseconds, and a message
+# per rollout would make the server decode hundreds of reports a second per worker.
+REPORT_PERIOD_S = 0.1
+
 
 class WorkerLoop:
+    """One worker: B environments and local networks; collect a rollout, push its gradient, sync."""
+
     def __init__(self, cfg: Config, service: ParameterService, worker_id: str, seed: int,
                  num_envs: int | None = None, overlap_push: bool | None = None):
         self.cfg, self.service, self.worker_id = cfg, service, worker_id
@@ -37,6 +44,8 @@ class WorkerLoop:
         overlap = cfg.train.overlap_push if overlap_push is None else overlap_push
         self._pusher = ThreadPoolExecutor(1, thread_name_prefix=f"push-{worker_id}") if overlap else None
         self._pending: Future | None = None
+        self._unreported: list[WorkerReport] = []
+        self._reported_at = time.monotonic()
 
     def run_once(self) -> bool:
         """One rollout, one push; False once the server says the run is over."""
@@ -52,10 +61,19 @@ class WorkerLoop:
             # reply: one version more staleness, no waiting on the network.
             stop = self._take(self._pending.result()) if self._pending is not None else False
             self._pending = self._pusher.submit(self.service.push, push)
-        self.service.report(WorkerReport(
+        self._unreported.append(WorkerReport(
             self.worker_id, ro.env_steps, ro.agent_steps, ro.episodes, losses,
             ro.messages_attempted, ro.messages_lost))
+        if stop or time.monotonic() - self._reported_at >= REPORT_PERIOD_S:
+            self.flush_report()
         return not stop
+
+    def flush_report(self) -> None:
+        """Send the statistics of the rollouts not reported yet, as one report."""
+        if self._unreported:
+            self.service.report(WorkerReport.merged(self._unreported))
+            self._unreported = []
+        self._reported_at = time.monotonic()
 
     def _take(self, reply: PushReply) -> bool:
         if reply.params is not None:
@@ -68,6 +86,7 @@ class WorkerLoop:
         while not self.stop_event.is_set() and self.run_once():
             pass
         self.finish_pending()
+        self.flush_report()
 
     def finish_pending(self) -> None:
         """Wait for the push still in flight, so the last gradient is applied or refused."""

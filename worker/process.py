@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import sys
 import threading
-import zlib
 from typing import Callable
 
 import zenoh
@@ -19,6 +18,7 @@ import zenoh
 from a3c2 import wire
 from a3c2.config import Config
 from a3c2.keys import RunKeys
+from a3c2.seeding import id_stream, stream_seed
 from a3c2.transport import TransportError, is_refusal, open_session
 from worker.loop import WorkerLoop
 from worker.zenoh_service import ServerWait, StopRequested, ZenohParameterService
@@ -52,10 +52,6 @@ def open_worker_session(connect: list[str], config_file: str | None, stop: threa
         return session
 
 
-def worker_seed(base_seed: int, worker_id: str) -> int:
-    """A seed of its own for a worker started without --seed (base + a number from its id)."""
-    return base_seed + 1000 * (1 + zlib.crc32(worker_id.encode()) % 100_000)
-
 
 def run_worker(session: zenoh.Session, run: str, worker_id: str, stop: threading.Event,
                envs_per_worker: int | None = None, seed: int | None = None) -> str:
@@ -68,7 +64,7 @@ def run_worker(session: zenoh.Session, run: str, worker_id: str, stop: threading
     loop = None
     try:
         cfg = worker_config(service.config(), envs_per_worker)
-        loop = WorkerLoop(cfg, service, worker_id, worker_seed(cfg.train.seed, worker_id) if seed is None else seed,
+        loop = WorkerLoop(cfg, service, worker_id, stream_seed(cfg.train.seed, id_stream(worker_id)) if seed is None else seed,
                           cfg.train.envs_per_worker)
         loop.stop_event = stop
         loop.run()

@@ -1,4 +1,4 @@
-"""``a3c2 bounds``: an environment's reference returns, the random policy and a scripted oracle."""
+"""``a3c2 bounds``: an environment's reference returns: the random policy, a scripted team and an oracle."""
 
 from __future__ import annotations
 
@@ -13,6 +13,9 @@ from a3c2.config import Config, ConfigError, EnvConfig, config_from_preset
 from a3c2.evaluation import result_lines
 from a3c2.policy_bounds import POLICIES, measure
 from envs.oracles import ORACLES
+from envs.scripted_teams import SCRIPTED_TEAMS
+
+SCRIPTED = {"oracle": ORACLES, "scripted": SCRIPTED_TEAMS}  # policy -> the envs that have one
 
 
 def env_config(preset: str | None, env: str | None, env_args) -> EnvConfig:
@@ -26,9 +29,9 @@ def env_config(preset: str | None, env: str | None, env_args) -> EnvConfig:
         raise UserError(str(e)) from None
 
 
-def check_env(env: EnvConfig, oracle: bool) -> None:
-    """Build the environment once: an unknown one, arguments it refuses and an oracle where there is
-    none (an env without a native core) are user errors, caught before any episode runs."""
+def native_env(env: EnvConfig) -> bool:
+    """Build the environment once (an unknown one or arguments it refuses are user errors, caught
+    before any episode runs); True when it runs a native core, which scripted policies read."""
     try:
         vec = envs.make_vec(env.name, 1, seed=0, **env.kwargs)
     except envs.UnknownEnvError as e:
@@ -38,9 +41,21 @@ def check_env(env: EnvConfig, oracle: bool) -> None:
         raise UserError(line if line.startswith(env.name) else f"{env.name}: {line}") from None
     native = hasattr(vec, "core")
     vec.close()
-    if oracle and not (native and env.name in ORACLES):
-        raise UserError(f"{env.name}: no oracle here; the oracles read the native core's state of "
-                        f"{', '.join(ORACLES)} (no --env-arg backend=mpe2); --policy random runs on any env")
+    return native
+
+
+def chosen_policies(env: EnvConfig, policy: str) -> tuple[str, ...]:
+    """The policies to measure: ``all`` is every one this env has; one named that it lacks is an error."""
+    native = native_env(env)
+    has = {name: native and env.name in envs_with for name, envs_with in SCRIPTED.items()}
+    if policy == "all":
+        return tuple(p for p in POLICIES if p == "random" or has[p])
+    chosen = ("random", "oracle") if policy == "both" else (policy,)
+    for p in chosen:
+        if p != "random" and not has[p]:
+            raise UserError(f"{env.name}: no {p} here; it exists for the native cores of "
+                            f"{', '.join(SCRIPTED[p])} (no --env-arg backend=mpe2); --policy random runs on any env")
+    return chosen
 
 
 @click.command("bounds")
@@ -50,16 +65,17 @@ def check_env(env: EnvConfig, oracle: bool) -> None:
               help="environment constructor argument (JSON value), repeatable")
 @click.option("--episodes", default=100, show_default=True, type=int)
 @click.option("--seed", default=12345, show_default=True, type=int)
-@click.option("--policy", default="both", show_default=True, type=click.Choice([*POLICIES, "both"]))
+@click.option("--policy", default="all", show_default=True, type=click.Choice([*POLICIES, "both", "all"]),
+              help="all: every policy the env has; both: random and oracle")
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object: policy -> result")
 def bounds_command(preset, env_name, env_args, episodes, seed, policy, as_json):
-    """The random policy (lower bound) and the scripted oracle (upper bound), measured as `a3c2 eval`
-    measures a checkpoint: mean/std return, mean length and every env metric."""
+    """The random policy (lower bound), a scripted team that knows what a learned team knows, and
+    the scripted oracle with privileged information (upper bound), measured as `a3c2 eval` measures
+    a checkpoint: mean/std return, mean length and every env metric."""
     if episodes < 1:
         raise UserError("--episodes must be >= 1")
     env = env_config(preset, env_name, env_args)
-    chosen = POLICIES if policy == "both" else (policy,)
-    check_env(env, oracle="oracle" in chosen)
+    chosen = chosen_policies(env, policy)
     results = {name: measure(env.name, name, episodes, seed, **env.kwargs) for name in chosen}
     if as_json:
         click.echo(json.dumps(results))

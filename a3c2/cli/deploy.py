@@ -23,7 +23,8 @@ from a3c2.team_builder import EnvShape
 from a3c2.trained_team import load_run, team_from_run
 from a3c2.transport import TransportError
 from deploy.agent_core import AgentCore
-from deploy.agent_node import AgentNode, AgentNodeOptions, NodeError, agent_seed
+from a3c2.seeding import stream_seed
+from deploy.agent_node import AgentNode, AgentNodeOptions, NodeError
 from deploy.launch import Deployment, LaunchError, LaunchOptions
 from deploy.policy import load_agent_policy
 from deploy.serial import run_serial
@@ -185,7 +186,9 @@ def run_command(run_dir, episodes, p_loss, noise, p_jumble, step_deadline, miss_
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 def world_command(run_dir, run, connect, listen, zenoh_config, episodes, step_deadline, miss_action, seed, wait_for,
                   start_timeout, settle, as_json):
-    """Run the world node: the environment, stepping with the agent nodes that are there."""
+    """Run the world node: the environment, stepping with the agent nodes that are there.
+
+    Ctrl-C or SIGTERM ends the run after the step under way and prints the episodes finished."""
     miss = _checked(episodes, step_deadline, miss_action)
     cfg, _, _ = _loaded(run_dir, None, None, None)
     run = _checked_name(run)
@@ -200,8 +203,12 @@ def world_command(run_dir, run, connect, listen, zenoh_config, episodes, step_de
     wanted = len(team.agents) if wait_for is None else wait_for
     try:
         with WorldNode(core, options) as world:
+            # SIGINT / SIGTERM end the run after the step under way, with the summary of the
+            # episodes finished and the agents told to stop (a world across hosts runs long).
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                signal.signal(sig, lambda *_: world.request_stop())
             world.wait_for_agents(set(range(len(team.agents))), start_timeout,
-                                  still_starting=lambda: len(world.present) < wanted)
+                                  still_starting=lambda: len(world.present) < wanted and not world.stop_requested)
             record = world.run(episodes)
             world.stop_agents()
     except TransportError as e:
@@ -220,8 +227,11 @@ def world_command(run_dir, run, connect, listen, zenoh_config, episodes, step_de
 @click.option("--msg-wait", default=20.0, show_default=True, type=float,
               help="milliseconds to wait for a teammate's late message")
 @click.option("--start-timeout", default=600.0, show_default=True, type=float, help="seconds to wait for the world")
+@click.option("--world-grace", default=60.0, show_default=True, type=click.FloatRange(min=0),
+              help="seconds to wait for a world node that went away to come back before leaving (a network "
+                   "partition longer than Zenoh's 10 s lease looks the same as a world that ended)")
 def agent_command(agent_id, run_dir, run, connect, listen, zenoh_config, p_loss, noise, p_jumble, seed, sample,
-                  msg_wait, start_timeout):
+                  msg_wait, start_timeout, world_grace):
     """Run one agent node: its actor and communication network only."""
     cfg, _, _ = _loaded(run_dir, p_loss, noise, p_jumble)
     run = _checked_name(run)
@@ -232,12 +242,12 @@ def agent_command(agent_id, run_dir, run, connect, listen, zenoh_config, p_loss,
         policy = load_agent_policy(run_dir, cfg, EnvShape.probe(cfg), agent)
     except (ValueError, ConfigError) as e:
         raise UserError(str(e)) from None
-    core = AgentCore(cfg, team, agent, policy, agent_seed(seed, agent), greedy=not sample)
+    core = AgentCore(cfg, team, agent, policy, stream_seed(seed, agent), greedy=not sample)
     if not listen and zenoh_config is None:
         listen = [AGENT_DEFAULT_LISTEN]
     node = AgentNode(core, AgentNodeOptions(run=run, connect=list(connect), listen=list(listen),
                                             config_file=zenoh_config, msg_wait_s=msg_wait / 1000,
-                                            start_timeout_s=start_timeout))
+                                            start_timeout_s=start_timeout, world_grace_s=world_grace))
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: node.inbox.request_stop())
     try:

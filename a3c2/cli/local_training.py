@@ -16,16 +16,13 @@ import torch
 
 from a3c2.config import Config, ConfigError
 from a3c2.run_log import RunLog
+from a3c2.seeding import stream_seed
 from a3c2.team_builder import EnvShape
 from a3c2.trained_team import CONFIG_FILE
 from parameter_server.checkpointing import write_checkpoint
 from parameter_server.core import ParameterServerCore
 from parameter_server.local_service import InProcessService
 from worker.loop import WorkerLoop, run_worker_thread
-
-
-def worker_seed(cfg: Config, index: int) -> int:
-    return cfg.train.seed + 1000 * (index + 1)
 
 
 def prepare_run_dir(out: Path, cfg: Config) -> None:
@@ -41,7 +38,7 @@ def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line
     core = ParameterServerCore(cfg, EnvShape.probe(cfg))
     log = RunLog(out, cfg.train.max_steps, cfg.to_dict(), progress, on_line=on_line)
     service = InProcessService(core, log.add)
-    loops = [WorkerLoop(cfg, service, f"w{i}", worker_seed(cfg, i), overlap_push=False)
+    loops = [WorkerLoop(cfg, service, f"w{i}", stream_seed(cfg.train.seed, i), overlap_push=False)
              for i in range(cfg.train.workers)]
     errors: list[Exception] = []
     threads = [run_worker_thread(loop, errors) for loop in loops]

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from a3c2.config import Config
-from a3c2.cli.local_training import worker_seed
+from a3c2.seeding import stream_seed
 from a3c2.transport import free_tcp_port, loopback_endpoint
 
 SERVER_START_TIMEOUT_S = 180.0  # importing torch on two busy cores is slow
@@ -47,7 +47,7 @@ def run_processes(cfg: Config, flags: list[str], out: Path, progress: bool) -> d
         _wait_until_serving(server)
         for i in range(cfg.train.workers):  # one by one: a Ctrl-C meanwhile still stops those started
             workers.append(_spawn(["worker", "--run", run, "--connect", endpoint, "--id", f"w{i}",
-                                   "--seed", str(worker_seed(cfg, i))]))
+                                   "--seed", str(stream_seed(cfg.train.seed, i))]))
         failure = _supervise(server, workers)
     except KeyboardInterrupt:
         print("interrupted: stopping the server (it writes a checkpoint) and the workers", file=sys.stderr)

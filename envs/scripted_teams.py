@@ -1,0 +1,78 @@
+"""Scripted teams that know only what a learned team knows: the fair reference for communication.
+
+An oracle (``envs/oracle_poc.py``) reads privileged state, such as the hidden cell itself. A
+scripted team here sees what a trained A3C2 team sees and nothing more: each agent's own
+observation at t, and its teammates' observations at t - 1, as a perfect channel would carry
+them (a message is sent at t - 1 and heard at t; nothing is heard at an episode's first step).
+Like the preset's feed-forward actors it keeps no memory of its own. Its protocol is written
+by hand, so it shows what good communication is worth on the same information; it is a strong
+reference, not a bound: a better protocol may exist.
+
+A team is ``team(core) -> actions [B, J] int64``, called before every step, the same shape as
+an oracle; the core is read only through ``observe()`` and the episode clock ``t`` (to know
+when a copy has started a new episode, as the channel's rc_initial tells a learned agent).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.grid_moves import MOVES
+from envs.oracle_poc import RIGHT, STAY, UP, step_toward, torus_offset
+
+
+class HiddenRewardSearchTeam:
+    """A line of agents sweeps the torus; whoever stands on the cell stays there and is heard one
+    step later by the others, who walk to it the short way round.
+
+    Agent 0 leads along one Hamiltonian cycle: in row y it moves right until x = size - 1 - y
+    (mod size), then up into row y + 1, which it enters one column left of where row y ended, so
+    the rows make one loop of size^2 cells. The move depends on the position alone, so the
+    others can predict the leader: agent j walks (x first) to the cell j rows above where the
+    leader will be after this step (from its position heard at t - 1, two moves on). The line
+    is loose: everyone moves at one speed, so a follower still off in x when the leader moves
+    on trails it in its own row. The team still sweeps several rows at once, and since the find
+    pays for a fixed number of steps from the first one on, it also keeps everyone close to the
+    cell when it is found. Agent indices break the symmetry, as per-agent networks
+    (``--sharing agent``) could; at an episode's first step nobody has been heard yet and
+    everyone follows the cycle.
+
+    Measured (``a3c2 bounds --preset hidden-reward --episodes 2000``): a line 95.1, against 91.2
+    for every agent sweeping the cycle on its own and 92.7 for a 2 x 2 block.
+    """
+
+    def __init__(self, core):
+        self.size = core.size
+        self.heard = np.zeros((core.num_envs, core.num_agents, 3), np.float32)  # teammates' obs at t - 1
+        self.offsets = np.stack([np.zeros(core.num_agents, np.int64), np.arange(core.num_agents)], axis=1)
+
+    def __call__(self, core) -> np.ndarray:
+        obs = core.observe()
+        self.heard[core.t == 0] = 0.0  # a new episode: nothing was sent to it
+        actions = self._act(obs, self.heard)
+        self.heard = obs
+        return actions
+
+    def sweep_move(self, pos: np.ndarray) -> np.ndarray:
+        """The leader's move [...] from positions [..., 2]: right, or up at the row's turn cell."""
+        return np.where(pos[..., 0] == (self.size - 1 - pos[..., 1]) % self.size, UP, RIGHT)
+
+    def _swept(self, pos: np.ndarray) -> np.ndarray:
+        return (pos + MOVES[self.sweep_move(pos)]) % self.size
+
+    def _act(self, obs: np.ndarray, heard: np.ndarray) -> np.ndarray:
+        pos = obs[..., 1:].astype(np.int64)  # [B, J, 2]
+        b = np.arange(len(obs))
+        told = heard[..., 0] > 0  # [B, J]: who said "I am on the cell" at t - 1
+        goal = heard[b, told.argmax(axis=1), 1:].astype(np.int64)  # [B, 2]
+        walk = step_toward(torus_offset(pos, goal[:, None, :], self.size))
+        leader_next = self._swept(self._swept(heard[:, 0, 1:].astype(np.int64)))  # after this step
+        slot = (leader_next[:, None, :] + self.offsets[None]) % self.size
+        follow = step_toward(torus_offset(pos, slot, self.size))
+        heard_anything = heard.any(axis=(1, 2))[:, None]
+        search = np.where((np.arange(obs.shape[1]) == 0)[None] | ~heard_anything, self.sweep_move(pos), follow)
+        actions = np.where(obs[..., 0] > 0, STAY, np.where(told.any(axis=1)[:, None], walk, search))
+        return np.where(self.size == 1, STAY, actions).astype(np.int64)
+
+
+SCRIPTED_TEAMS = {"hidden-reward": HiddenRewardSearchTeam}

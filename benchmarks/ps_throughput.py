@@ -1,104 +1,514 @@
-"""The server's sustained updates/s with 1, 2 and 4 synthetic workers: separate processes that
-push precomputed gradients (with want_params, as real workers sync) as fast as the server
-answers. Updates/s is read from ps/status over a window after a warm-up.
+"""How many updates/s one ``a3c2 server`` sustains, and where it saturates.
 
-On a 2-core machine the synthetic workers and the server share the cores, so with more
-workers than cores the number measures the machine as much as the server.
+Synthetic workers push precomputed gradients (with ``want_params``, as real workers sync) as
+fast as the server answers, each in a closed loop (one push in flight per worker). For each
+worker count, after a warm-up, over a window of ``--seconds`` it reports:
 
-    python benchmarks/ps_throughput.py --workers 1 2 4 --seconds 10
+* updates/s applied (the server's ``ps/status``, two samples bracketing the window);
+* the push round trip as the synthetic workers see it (encode, query, reply, decode): median
+  and p99 over every push that ended in the window;
+* staleness: the server's mean over the window (from its cumulative ``staleness_mean``) and
+  the max over the window (the ``staleness`` the replies carried);
+* CPU: the server process (``/proc/PID/stat``, in cores) and its busiest thread (the update
+  thread once it saturates), the synthetic workers' processes, and the whole machine
+  (``/proc/stat``), so what else ran on the cores is visible.
+
+``--hosts 0`` runs everything on loopback. ``--hosts N`` (N >= 1, root, Linux) builds network
+namespaces with ``tests/netns_hosts.py`` (a bridge, 10.213.0.0/24): the server on one host, the
+synthetic worker processes spread round-robin over N worker hosts, real TCP between them. The
+namespaces and every process started here are removed at the end, pass or fail.
+
+One server serves the whole sweep (a fresh run; each worker count uses fresh worker ids), so
+importing torch is paid once. Synthetic workers are threads: ``--threads-per-process`` (default
+8) per process, each thread with its own ``ZenohParameterService`` on the process's one Zenoh
+session. 32 Python processes on 2 cores would spend more CPU on their own sessions and
+interpreters than the server spends on updates; threads share one session and wait on replies
+with the GIL released. With more workers than cores the numbers measure the machine as much as
+the server (docs/SCALING.md).
+
+``--cost`` instead times, in-process and without Zenoh, each step of one push as the server and
+a worker do it (``parameter_server/messages.py``, ``ParameterServerCore``).
+
+    python benchmarks/ps_throughput.py                               # loopback, 1..32 workers
+    python benchmarks/ps_throughput.py --hosts 2 --out hosts2.json   # namespaces, 2 worker hosts
+    python benchmarks/ps_throughput.py --cost
+
+It is a benchmark, not a test.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
-import subprocess
+import statistics
 import sys
+import tempfile
 import threading
 import time
+import uuid
+from pathlib import Path
 
 import numpy as np
 
-from a3c2 import transport, wire
-from a3c2.keys import RunKeys
-from a3c2.service import GradientPush
-from worker.zenoh_service import ZenohParameterService
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))  # tests/ (the namespace hosts) and the packages, run as a script
 
-WARMUP_S = 3.0
+from a3c2 import transport  # noqa: E402
+from a3c2.service import GradientPush, Snapshot  # noqa: E402
+
+PORT = 7447  # namespace hosts each have their own ports
+WARMUP_S = 2.0
+START_TIMEOUT_S = 120.0  # importing torch on two shared cores
+JOIN_TIMEOUT_S = 60.0
+STATUS_PERIOD_S = 0.25
+QUIET_THREADS = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
-def synthetic_worker(run: str, endpoint: str, worker_id: str) -> None:
-    """Push the same gradients again and again until SIGTERM."""
+# ---------------------------------------------------------------------------------------------
+# The synthetic workers (a process of them: ``--synthetic-host RUN ENDPOINT ID...``)
+
+
+def gradients_like(params: dict, seed: int = 0) -> dict:
+    rng = np.random.default_rng(seed)
+    return {g: {n: (rng.standard_normal(a.shape) * 1e-3).astype(np.float32) for n, a in t.items()}
+            for g, t in params.items()}
+
+
+def synthetic_host(run: str, endpoint: str, ids: list[str]) -> None:
+    """One thread per id, each pushing the same gradients again and again until SIGTERM; then one
+    JSON line: per id, [monotonic end time, round trip s, staleness] of every applied push."""
+    from worker.zenoh_service import ZenohParameterService
+
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    with transport.open_session([endpoint], connect_timeout_s=10) as session:
-        service = ZenohParameterService(session, run, worker_id, stop, lambda text: None)
-        snapshot = service.fetch()
-        rng = np.random.default_rng(0)
-        grads = {g: {n: (rng.standard_normal(a.shape) * 1e-3).astype(np.float32) for n, a in t.items()}
-                 for g, t in snapshot.params.items()}
-        version, push_id = snapshot.version, 0
-        while not stop.is_set():
-            push_id += 1
-            reply = service.push(GradientPush(worker_id, push_id, version, grads))
-            version = reply.version
-        service.close()
+    samples: dict[str, list] = {i: [] for i in ids}
+    with transport.open_session([endpoint], connect_timeout_s=30) as session:
+        def pusher(worker_id: str) -> None:
+            service = ZenohParameterService(session, run, worker_id, stop, lambda text: None)
+            try:
+                snapshot = service.fetch()
+            except Exception:  # StopRequested: stopped before the server answered
+                return
+            grads = gradients_like(snapshot.params)
+            version, push_id, out = snapshot.version, 0, samples[worker_id]
+            while not stop.is_set():
+                push_id += 1
+                started = time.monotonic()
+                reply = service.push(GradientPush(worker_id, push_id, version, grads))
+                ended = time.monotonic()
+                if reply.accepted:
+                    out.append((ended, ended - started, reply.version - 1 - version))
+                version = reply.version
+            service.close()
+
+        threads = [threading.Thread(target=pusher, args=(i,), daemon=True) for i in ids]
+        for t in threads:
+            t.start()
+        stop.wait()
+        for t in threads:
+            t.join(timeout=30)
+    print(json.dumps(samples), flush=True)
 
 
-def status(session, run: str) -> dict:
-    result = transport.query(session, RunKeys(run).ps_status, None, 10)
-    return wire.decode_message(result.payload, "status", run, 1 << 24)
+# ---------------------------------------------------------------------------------------------
+# CPU counters
 
 
-def measure(preset: str, workers: int, seconds: float) -> dict:
-    run, endpoint = f"bench-tp-{os.getpid()}-{workers}", transport.loopback_endpoint(transport.free_tcp_port())
-    server = subprocess.Popen(
-        [sys.executable, "-m", "a3c2", "server", "--preset", preset, "--run", run, "--listen", endpoint,
-         "--max-steps", str(10**12), "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
-    pushers = []
+def process_cpu(pid: int) -> tuple[float, dict[int, tuple[str, float]]]:
+    """(CPU seconds of the process, {tid: (thread name, CPU seconds)})."""
+    def ticks(path: Path) -> float:
+        fields = path.read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
+
+    base = Path(f"/proc/{pid}")
+    threads = {}
+    for task in (base / "task").iterdir():
+        try:
+            threads[int(task.name)] = ((task / "comm").read_text().strip(), ticks(task / "stat"))
+        except (FileNotFoundError, ProcessLookupError):
+            pass  # a thread that ended
+    return ticks(base / "stat"), threads
+
+
+def machine_cpu() -> tuple[float, float]:
+    """(busy CPU seconds, total CPU seconds) of the machine since boot."""
+    fields = [int(x) for x in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+    idle = fields[3] + fields[4]
+    return (sum(fields[:8]) - idle) / CLK_TCK, sum(fields[:8]) / CLK_TCK
+
+
+def cpu_sample(server_pid: int, pushers: list[int]) -> dict:
+    server, threads = process_cpu(server_pid)
+    others = 0.0
+    for pid in pushers:
+        try:
+            others += process_cpu(pid)[0]
+        except FileNotFoundError:
+            pass
+    return {"t": time.monotonic(), "server": server, "threads": threads, "pushers": others, "machine": machine_cpu()}
+
+
+def cpu_between(a: dict, b: dict) -> dict:
+    dt = b["t"] - a["t"]
+    busy = sorted(((b["threads"][tid][1] - a["threads"][tid][1], b["threads"][tid][0])
+                   for tid in b["threads"] if tid in a["threads"]), reverse=True) or [(0.0, "?")]
+    busiest = busy[0]
+    machine = (b["machine"][0] - a["machine"][0]) / dt
+    return {
+        "server_cpu_cores": (b["server"] - a["server"]) / dt,
+        "server_top_thread_cores": busiest[0] / dt,
+        "server_top_thread": busiest[1],
+        "pushers_cpu_cores": (b["pushers"] - a["pushers"]) / dt,
+        "server_threads_cores": [[name, round(c / dt, 3)] for c, name in busy[:5]],
+        "machine_busy_cores": machine,
+        # what else ran: the status watch, and whatever else shares the machine
+        "rest_cpu_cores": machine - (b["server"] - a["server"] + b["pushers"] - a["pushers"]) / dt,
+        "machine_cores": (b["machine"][1] - a["machine"][1]) / dt,
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# The sweep
+
+
+class Bench:
+    """Where the processes run: loopback, or a server host and N worker hosts (namespaces)."""
+
+    def __init__(self, hosts: int, directory: Path):
+        from tests.distributed_fixtures import Processes
+
+        self.hosts, self.net = hosts, None
+        if hosts == 0:
+            self.procs = Processes(directory)
+            self.endpoint = transport.loopback_endpoint(transport.free_tcp_port())
+            self.listen = self.endpoint
+        else:
+            from tests.netns_hosts import Network, why_unavailable
+
+            reason = why_unavailable()
+            if reason:
+                raise SystemExit(f"--hosts {hosts}: {reason}")
+            self.net = Network(directory)
+            self.procs = self.net.procs
+            try:
+                self.net.open()
+                self.server_host, *self.worker_hosts = self.net.add("server", *(f"w{i}" for i in range(hosts)))
+            except BaseException:
+                self.close(quiet=True)
+                raise
+            self.endpoint, self.listen = self.server_host.endpoint("tcp", PORT), f"tcp/0.0.0.0:{PORT}"
+
+    def start(self, name: str, host_index: int | None, argv: list[str]):
+        """A process: on the server's host (None) or on worker host ``host_index``."""
+        if self.net is None:
+            return self.procs.start_argv(name, argv, env=dict(os.environ, **QUIET_THREADS))
+        host = self.server_host if host_index is None else self.worker_hosts[host_index % self.hosts]
+        return self.net.start(host, name, *argv)
+
+    def close(self, quiet: bool) -> None:
+        if quiet:  # the logs are only worth printing when something went wrong
+            self.procs.show_logs = lambda *a, **k: None
+        if self.net is not None:
+            self.net.close()
+        else:
+            self.procs.kill_all()
+            self.procs.show_logs()
+
+
+def statuses(proc) -> list[tuple[float, dict]]:
+    from tests.netns_status_watch import read
+
+    return [(t, s) for t, s in read(proc.stdout()) if s is not None]
+
+
+def wait_until(predicate, timeout: float, what: str, period: float = 0.1):
+    deadline = time.monotonic() + timeout
+    while not (value := predicate()):
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(period)
+    return value
+
+
+def measure(bench: Bench, server, watch, run: str, workers: int, seconds: float, per_process: int) -> dict:
+    ids = [f"n{workers}-{i}" for i in range(workers)]
+    count = max(math.ceil(workers / per_process), min(workers, max(bench.hosts, 1)))
+    groups = [ids[j::count] for j in range(count)]  # worker i in process i % count
+    pushers = [bench.start(f"pushers-{workers}-{j}", j, [sys.executable, __file__, "--synthetic-host", run,
+                                                         bench.endpoint, *group])
+               for j, group in enumerate(groups)]
     try:
-        assert server.stdout.readline().startswith(b"serving")
-        pushers = [subprocess.Popen([sys.executable, __file__, "--synthetic", run, endpoint, f"s{i}"])
-                   for i in range(workers)]
-        with transport.open_session([endpoint], connect_timeout_s=10) as session:
-            while not all(status(session, run)["workers"].get(f"s{i}", {}).get("updates_applied", 0)
-                          for i in range(workers)):
-                time.sleep(0.2)
-            time.sleep(WARMUP_S)
-            first, t0 = status(session, run), time.monotonic()
-            time.sleep(seconds)
-            last, t1 = status(session, run), time.monotonic()
-            load = os.getloadavg()[0]
+        def all_pushing():
+            assert server.alive(), server.stderr()[-2000:]
+            assert all(p.alive() for p in pushers), [p.stderr()[-2000:] for p in pushers if not p.alive()]
+            series = statuses(watch)
+            return series and all(series[-1][1]["workers"].get(i, {}).get("updates_applied", 0) for i in ids)
+
+        wait_until(all_pushing, JOIN_TIMEOUT_S, f"{workers} synthetic workers to push")
+        time.sleep(WARMUP_S)
+        cpu0, t0 = cpu_sample(server.pid, [p.pid for p in pushers]), time.monotonic()
+        time.sleep(seconds)
+        cpu1, t1 = cpu_sample(server.pid, [p.pid for p in pushers]), time.monotonic()
+        load = os.getloadavg()[0]
+        wait_until(lambda: statuses(watch)[-1][0] > t1, 10, "a status after the window")
     finally:
         for p in pushers:
-            p.send_signal(signal.SIGTERM)
+            p.signal(signal.SIGTERM)
         for p in pushers:
-            p.wait(timeout=30)
-        server.send_signal(signal.SIGTERM)
-        server.wait(timeout=60)
-    return {"preset": preset, "workers": workers,
-            "updates_per_s": (last["updates_applied"] - first["updates_applied"]) / (t1 - t0),
-            "refused": sum(last["updates_rejected"].values()), "load_1min": load}
+            p.wait(30)
+    series = statuses(watch)
+    (ta, first), (tb, last) = [s for s in series if s[0] >= t0][0], [s for s in series if s[0] <= t1][-1]
+    applied = last["updates_applied"] - first["updates_applied"]
+    samples = [s for p in pushers for rows in json.loads(p.stdout().splitlines()[-1]).values() for s in rows
+               if t0 <= s[0] <= t1]
+    rtt = np.asarray([s[1] for s in samples]) * 1e3
+    stale = [s[2] for s in samples]
+    return {
+        "workers": workers, "processes": count,
+        "updates_per_s": applied / (tb - ta),
+        "pushes_per_s_workers": len(samples) / (t1 - t0),
+        "rtt_median_ms": float(np.median(rtt)), "rtt_p99_ms": float(np.percentile(rtt, 99)),
+        "staleness_mean": (last["staleness_mean"] * last["updates_applied"]
+                           - first["staleness_mean"] * first["updates_applied"]) / max(applied, 1),
+        "staleness_max": max(stale, default=0), "staleness_max_run": last["staleness_max"],
+        "refused": sum(last["updates_rejected"].values()),
+        **cpu_between(cpu0, cpu1), "load_1min": load,
+    }
+
+
+def sweep(args) -> list[dict]:
+    with tempfile.TemporaryDirectory(prefix="ps-throughput-") as directory:
+        bench = Bench(args.hosts, Path(directory))
+        ok = False
+        try:
+            run = f"bench-tp-{uuid.uuid4().hex[:8]}"
+            server = bench.start("server", None, [sys.executable, "-m", "a3c2", "server", "--preset", args.preset,
+                                                  "--run", run, "--listen", bench.listen, "--max-steps", str(10**12),
+                                                  "--no-progress"])
+            wait_until(lambda: "serving" in server.stdout() or not server.alive(), START_TIMEOUT_S, "the server")
+            if not server.alive():
+                raise RuntimeError(f"the server exited: {server.stderr()[-2000:]}")
+            watch = bench.start("status-watch", None, [sys.executable, "-m", "tests.netns_status_watch", "--run", run,
+                                                       "--connect", bench.endpoint, "--period", str(STATUS_PERIOD_S)])
+            rows = []
+            for w in args.workers:
+                rows.append(measure(bench, server, watch, run, w, args.seconds, args.threads_per_process))
+                print(json.dumps(rows[-1]), flush=True)
+            ok = True
+            return rows
+        finally:
+            bench.close(quiet=ok)
+
+
+def table(rows: list[dict], where: str) -> str:
+    lines = [f"| {where}: synthetic workers (processes) | updates/s | RTT median ms | RTT p99 ms | staleness mean / max "
+             "| server CPU (cores) | busiest server thread | synthetic workers' CPU | rest of machine | machine busy (of cores) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['workers']} ({r['processes']}) | {r['updates_per_s']:,.0f} | {r['rtt_median_ms']:.2f} | "
+                     f"{r['rtt_p99_ms']:.2f} | {r['staleness_mean']:.2f} / {r['staleness_max']} | "
+                     f"{r['server_cpu_cores']:.2f} | {r['server_top_thread_cores']:.2f} | "
+                     f"{r['pushers_cpu_cores']:.2f} | {r['rest_cpu_cores']:.2f} | "
+                     f"{r['machine_busy_cores']:.2f} / {r['machine_cores']:.1f} |")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------
+# --echo: the server's Zenoh shell alone
+
+
+def echo_server(endpoint: str, key: str, reply_bytes: int) -> None:
+    """The server's threading (callbacks enqueue, one thread answers) replying a fixed payload:
+    what a query costs the server with no decode, Adam or packing. Runs until SIGTERM."""
+    import queue
+
+    stop, requests = threading.Event(), queue.Queue()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    blob = bytes(reply_bytes)
+    with transport.open_session([], [endpoint]) as session:
+        queryable = session.declare_queryable(key, lambda q: requests.put(q))
+
+        def answer():
+            while (q := requests.get()) is not None:
+                with q:
+                    q.payload.to_bytes() if q.payload is not None else b""
+                    q.reply(key, blob)
+
+        updater = threading.Thread(target=answer, daemon=True)
+        updater.start()
+        print("serving", flush=True)
+        stop.wait()
+        requests.put(None)
+        updater.join(timeout=10)
+        queryable.undeclare()
+
+
+def echo(workers: list[int], seconds: float, request_bytes: int, reply_bytes: int) -> list[dict]:
+    from tests.distributed_fixtures import Processes
+
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="ps-echo-") as directory:
+        procs = Processes(Path(directory))
+        ok = False
+        try:
+            endpoint, key = transport.loopback_endpoint(transport.free_tcp_port()), "bench/echo"
+            server = procs.start_argv("echo", [sys.executable, __file__, "--echo-server", endpoint, key, str(reply_bytes)])
+            wait_until(lambda: "serving" in server.stdout() or not server.alive(), START_TIMEOUT_S, "the echo server")
+            payload = bytes(request_bytes)
+            with transport.open_session([endpoint], connect_timeout_s=10) as session:
+                for w in workers:
+                    stop, counts = threading.Event(), [0] * w
+
+                    def client(i):
+                        while not stop.is_set():
+                            assert transport.query(session, key, payload, 10).ok
+                            counts[i] += 1
+
+                    threads = [threading.Thread(target=client, args=(i,), daemon=True) for i in range(w)]
+                    for t in threads:
+                        t.start()
+                    time.sleep(WARMUP_S / 2)
+                    n0, cpu0 = sum(counts), cpu_sample(server.pid, [os.getpid()])
+                    time.sleep(seconds)
+                    n1, cpu1 = sum(counts), cpu_sample(server.pid, [os.getpid()])
+                    stop.set()
+                    for t in threads:
+                        t.join(timeout=30)
+                    rows.append({"workers": w, "queries_per_s": (n1 - n0) / (cpu1["t"] - cpu0["t"]),
+                                 **cpu_between(cpu0, cpu1)})
+                    print(json.dumps(rows[-1]), flush=True)
+            ok = True
+        finally:
+            if ok:
+                procs.show_logs = lambda *a, **k: None
+            procs.kill_all()
+            procs.show_logs()
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------
+# --cost: one push's steps, in-process
+
+
+def cost(preset: str, repeats: int) -> dict:
+    """Median ms of each step of one push as the server and a worker do it (no Zenoh)."""
+    import torch
+
+    from a3c2 import wire
+    from a3c2.config import config_from_preset
+    from a3c2.team_builder import EnvShape
+    from parameter_server import messages
+    from parameter_server.core import ParameterServerCore, check_groups_of_arrays
+    from worker.zenoh_service import decode_reply, encode_push, writable_params
+
+    torch.set_num_threads(1)  # as a3c2 server does
+    cfg = config_from_preset(preset).check()
+    core = ParameterServerCore(cfg, EnvShape.probe(cfg))
+    run, layouts = "bench", messages.group_layouts(core.expected)
+    limit, param_bytes = messages.request_limit_bytes(core.expected), messages.ParamBytes(core)
+    grads = gradients_like(core.snapshot().params)
+    times: dict[str, list[float]] = {}
+
+    def timed(name, fn, *a):
+        started = time.perf_counter()
+        out = fn(*a)
+        times.setdefault(name, []).append(time.perf_counter() - started)
+        return out
+
+    def set_grads(g):
+        for group, named in core._params.items():
+            for n, p in named.items():
+                p.grad = torch.from_numpy(np.ascontiguousarray(g[group][n], dtype=np.float32))
+
+    for i in range(20 + repeats):
+        base = core.version
+        payload = timed("worker: encode_push (flatten + msgpack)", encode_push, run, "inc",
+                        GradientPush("w", 10**9 + i, base, grads))
+        _, push, _ = timed("server: decode_push (unpack, copy, unflatten)", messages.decode_push, payload, run,
+                           limit, layouts)
+        timed("server: validate (check_tensors)", lambda: (check_groups_of_arrays(push.grads),
+                                                            wire.check_tensors(push.grads, core.expected)))
+        timed("server: set .grad from arrays", set_grads, push.grads)
+        timed("server: Adam step (fused)", core.optimizer.step)
+        core.version += 1
+        core.updates_applied += 1
+        snapshot = timed("server: snapshot (copy parameters)", core.team.param_arrays)
+        core._snapshot = Snapshot(core.version, snapshot)
+        _, blob = timed("server: pack parameters (ParamBytes)", param_bytes.current)
+        reply = timed("server: push_reply (splice)", messages.push_reply, run, core.version, 0, blob)
+        message = timed("worker: decode reply", decode_reply, reply, "push_reply", run)
+        timed("worker: copy parameters (writable_params)", writable_params, message["params"])
+        # the whole server side as the update thread runs it, for a check of the sum
+        started = time.perf_counter()
+        _, push, _ = messages.decode_push(payload, run, limit, layouts)
+        push = GradientPush(f"total/{i}", 1, core.version, push.grads, want_params=False)
+        done = core.push(push)
+        messages.push_reply(run, done.version, 0, param_bytes.current()[1])
+        times.setdefault("server total: decode + core.push + pack + reply", []).append(time.perf_counter() - started)
+    for name, fused in (("Adam step (foreach, not fused)", False),):
+        opt = torch.optim.Adam(core.team.parameters(), lr=cfg.train.lr, foreach=True, fused=fused)
+        for _ in range(20 + repeats):
+            timed(f"server: {name}", opt.step)
+    floats = sum(a.size for t in grads.values() for a in t.values())
+    return {"preset": preset, "parameters": floats, "groups": len(grads), "request_bytes": len(payload),
+            "reply_bytes": len(reply), "median_ms": {k: 1e3 * statistics.median(v[20:]) for k, v in times.items()}}
 
 
 def main():
-    if len(sys.argv) > 1 and sys.argv[1] == "--synthetic":
-        synthetic_worker(*sys.argv[2:5])
+    if len(sys.argv) > 1 and sys.argv[1] == "--synthetic-host":
+        synthetic_host(sys.argv[2], sys.argv[3], sys.argv[4:])
         return
-    ap = argparse.ArgumentParser()
+    if len(sys.argv) > 1 and sys.argv[1] == "--echo-server":
+        echo_server(sys.argv[2], sys.argv[3], int(sys.argv[4]))
+        return
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="hidden-reward")
-    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2, 4])
-    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2, 4, 8, 16, 32])
+    ap.add_argument("--hosts", type=int, default=0, help="0: loopback; N: server host + N worker hosts (netns)")
+    ap.add_argument("--seconds", type=float, default=6.0, help="measurement window per worker count")
+    ap.add_argument("--threads-per-process", type=int, default=8)
+    ap.add_argument("--cost", action="store_true", help="time one push's steps in-process instead")
+    ap.add_argument("--repeats", type=int, default=500, help="--cost: pushes timed")
+    ap.add_argument("--echo", action="store_true",
+                    help="loopback queries to a server shell that only replies (hidden-reward's sizes)")
+    ap.add_argument("--out", help="write the results as JSON here")
     args = ap.parse_args()
-    print(f"load average before: {os.getloadavg()}")
-    rows = [measure(args.preset, w, args.seconds) for w in args.workers]
-    for r in rows:
-        print(json.dumps(r))
-    print("\n| preset | synthetic workers | updates/s | refused | 1-min load |\n|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['preset']} | {r['workers']} | {r['updates_per_s']:,.0f} | {r['refused']} | {r['load_1min']:.2f} |")
+    if any(w < 1 for w in args.workers) or args.hosts < 0 or args.threads_per_process < 1:
+        ap.error("--workers, --threads-per-process must be >= 1 and --hosts >= 0")
+    # every process started here imports tests/ and the packages from this checkout, wherever it runs
+    os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
+    print(f"load average before: {os.getloadavg()}", flush=True)
+    if args.cost:
+        result = cost(args.preset, args.repeats)
+        print(f"\n{args.preset}: {result['parameters']:,} parameters in {result['groups']} group(s); push "
+              f"{result['request_bytes']:,} B, reply {result['reply_bytes']:,} B\n\n| step | median ms |\n|---|---|")
+        for name, ms in result["median_ms"].items():
+            print(f"| {name} | {ms:.3f} |")
+    elif args.echo:
+        rows = echo(args.workers, args.seconds, 20_091, 20_754)  # hidden-reward's push and reply
+        result = {"echo": True, "seconds": args.seconds, "rows": rows}
+        print("\n| echo: client threads | queries/s | server CPU (cores) | busiest server thread | "
+              "client CPU | machine busy |\n|---|---|---|---|---|---|")
+        for r in rows:
+            print(f"| {r['workers']} | {r['queries_per_s']:,.0f} | {r['server_cpu_cores']:.2f} | "
+                  f"{r['server_top_thread_cores']:.2f} | {r['pushers_cpu_cores']:.2f} | {r['machine_busy_cores']:.2f} |")
+    else:
+        started = time.monotonic()
+        rows = sweep(args)
+        where = "loopback" if args.hosts == 0 else f"{args.hosts} worker hosts"
+        result = {"preset": args.preset, "hosts": args.hosts, "seconds": args.seconds,
+                  "threads_per_process": args.threads_per_process, "cores": os.cpu_count(), "rows": rows,
+                  "wall_s": time.monotonic() - started}
+        print(f"\n{args.preset}, {where}, {args.seconds:g} s windows, {os.cpu_count()} cores, "
+              f"{result['wall_s']:.0f} s in all\n\n{table(rows, where)}")
+    print(f"\nload average after: {os.getloadavg()}")
+    if args.out:
+        Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
 
 
 if __name__ == "__main__":

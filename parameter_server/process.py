@@ -38,6 +38,7 @@ from parameter_server.checkpointing import write_checkpoint
 from parameter_server.core import ParameterServerCore
 
 WATCH_PERIOD_S = 0.05
+UPDATER_JOIN_TIMEOUT_S = 10.0  # the bound on draining the queue at shutdown
 # After ctl/stop, how long the server waits for the workers' liveliness tokens to go.
 LEAVE_GRACE_S = 3.0
 
@@ -78,6 +79,8 @@ class ParameterServerProcess:
     def serve(self, ready=None) -> str:
         """Run until a limit or a stop request; returns the reason it stopped."""
         declared = self._declare()
+        # A daemon, so that a reply stuck in Zenoh cannot keep the process alive; shutting down
+        # joins it once the queue is drained (each answer takes about a millisecond).
         updater = threading.Thread(target=self._serve_requests, name="ps-update", daemon=True)
         updater.start()
         if ready is not None:
@@ -90,7 +93,9 @@ class ParameterServerProcess:
             self._shut_down(reason)
         finally:
             self.requests.put(None)
-            updater.join(timeout=10)
+            updater.join(timeout=UPDATER_JOIN_TIMEOUT_S)
+            if updater.is_alive():
+                self.say(f"the update thread did not finish within {UPDATER_JOIN_TIMEOUT_S:g} s; closing anyway")
             for entity in declared:
                 entity.undeclare()
             self.log.close()

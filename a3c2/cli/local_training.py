@@ -24,6 +24,8 @@ from parameter_server.core import ParameterServerCore
 from parameter_server.local_service import InProcessService
 from worker.loop import WorkerLoop, run_worker_thread
 
+WORKER_JOIN_TIMEOUT_S = 30.0  # a rollout plus a push take milliseconds; this is for a stuck env
+
 
 def prepare_run_dir(out: Path, cfg: Config) -> None:
     if out.exists() and any(out.iterdir()):
@@ -58,11 +60,7 @@ def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line
     except KeyboardInterrupt:
         print("interrupted: stopping workers and writing a checkpoint", file=sys.stderr)
     finally:
-        service.stopping.set()
-        for loop, th in zip(loops, threads):
-            loop.stop_event.set()
-            th.join(timeout=30)
-            loop.close()
+        stop_workers(service, loops, threads)
     line = log.flush(_server_stats(core))
     if out is not None:
         write_checkpoint(out, core, _run_counters(log))
@@ -70,6 +68,25 @@ def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line
     if errors:
         raise errors[0]
     return line
+
+
+def stop_workers(service: InProcessService, loops: list[WorkerLoop], threads: list) -> None:
+    """Tell every worker thread to stop, wait for each, and close the envs of those that stopped.
+
+    The threads are daemons so that a rollout stuck inside an environment's step cannot keep the
+    process alive; such a worker's envs are left open (closing them under a running step would
+    crash it) and it is named on stderr.
+    """
+    service.stopping.set()
+    for loop in loops:
+        loop.stop_event.set()
+    for loop, th in zip(loops, threads):
+        th.join(timeout=WORKER_JOIN_TIMEOUT_S)
+        if th.is_alive():
+            print(f"warning: worker {loop.worker_id} did not stop within {WORKER_JOIN_TIMEOUT_S:g} s; "
+                  "its environments are left open", file=sys.stderr)
+            continue
+        loop.close()
 
 
 def _server_stats(core: ParameterServerCore) -> dict:

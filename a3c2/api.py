@@ -84,7 +84,6 @@ def train(cfg: Config, out=None, processes: bool = False, progress: bool = False
         if out is not None:
             prepare_run_dir(out, cfg)
         return run_in_process(cfg, out, progress)
-    from a3c2.cli.train import flags_for_config  # the server process is configured by its flags
     from a3c2.cli.process_training import run_processes
 
     if out is None:
@@ -94,7 +93,7 @@ def train(cfg: Config, out=None, processes: bool = False, progress: bool = False
                           "(__main__); put it in a module and give 'package.module:factory'")
     if out.exists() and any(out.iterdir()):
         raise ConfigError(f"{out} already holds files; choose a new out directory")
-    return run_processes(cfg, flags_for_config(cfg), out, progress)
+    return run_processes(cfg, out, progress)
 
 
 def evaluate(run_dir, episodes: int = 100, seed: int = 12345, greedy: bool = True, p_loss: float | None = None,

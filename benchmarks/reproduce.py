@@ -450,15 +450,15 @@ def resume_stage(argv) -> None:
     ap.add_argument("--max-time", type=float, default=None)
     ap.add_argument("--stage", type=int, required=True)
     args = ap.parse_args(argv)
-    from a3c2.cli.train import server_flags
     from a3c2.cli.process_training import run_processes
     from a3c2.config import Config
 
     cfg = Config.from_dict(json.loads((args.run / "config.json").read_text()))
-    options = {"max_steps": args.max_steps, "max_time": args.max_time}
-    flags = server_flags(cfg.preset, [], options) + ["--resume"]
-    cfg.train.seed += args.stage * FIG11_STAGE_SEED_STRIDE  # only the workers' seeds
-    line = run_processes(cfg, flags, args.run, progress=False)
+    cfg.train.max_steps = args.max_steps
+    if args.max_time is not None:
+        cfg.train.max_time = args.max_time
+    line = run_processes(cfg, args.run, progress=False, resume=True,
+                         workers_seed=cfg.train.seed + args.stage * FIG11_STAGE_SEED_STRIDE)
     print(f"stage {args.stage}: {line.get('env_steps', 0)} env steps")
 
 

@@ -15,6 +15,7 @@ import select
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -33,9 +34,22 @@ class TrainingFailed(RuntimeError):
     """The server or a worker process failed (the message says which and how)."""
 
 
-def run_processes(cfg: Config, flags: list[str], out: Path, progress: bool) -> dict:
-    """Train with ``a3c2 server`` (given ``flags``, which must spell ``cfg``) + ``cfg.train.workers``
-    ``a3c2 worker`` processes; returns the last metrics line."""
+def run_processes(cfg: Config, out: Path, progress: bool, resume: bool = False,
+                  workers_seed: int | None = None) -> dict:
+    """Train ``cfg`` with ``a3c2 server`` + ``cfg.train.workers`` ``a3c2 worker`` processes (with
+    ``resume``, continue the run in ``out`` with ``cfg``'s limits); returns the last metrics line.
+    The workers' streams derive from ``workers_seed`` (default: the run's seed).
+
+    The server gets the config itself, as a file (``--config``), never flags spelled again from
+    it, so a renamed flag or a field no flag carries cannot change the run on the way."""
+    with tempfile.TemporaryDirectory(prefix="a3c2-train-") as tmp:
+        config_file = Path(tmp) / "config.json"
+        config_file.write_text(cfg.to_json())
+        flags = ["--config", str(config_file), *(["--resume"] if resume else [])]
+        return _run(cfg, flags, out, progress, cfg.train.seed if workers_seed is None else workers_seed)
+
+
+def _run(cfg: Config, flags: list[str], out: Path, progress: bool, workers_seed: int) -> dict:
     run = f"train-{os.getpid()}-{secrets.token_hex(3)}"
     endpoint = loopback_endpoint(free_tcp_port())
     server = _spawn(["server", *flags, "--run", run, "--listen", endpoint, "--out", str(out),
@@ -47,7 +61,7 @@ def run_processes(cfg: Config, flags: list[str], out: Path, progress: bool) -> d
         _wait_until_serving(server)
         for i in range(cfg.train.workers):  # one by one: a Ctrl-C meanwhile still stops those started
             workers.append(_spawn(["worker", "--run", run, "--connect", endpoint, "--id", f"w{i}",
-                                   "--seed", str(stream_seed(cfg.train.seed, i))]))
+                                   "--seed", str(stream_seed(workers_seed, i))]))
         failure = _supervise(server, workers)
     except KeyboardInterrupt:
         print("interrupted: stopping the server (it writes a checkpoint) and the workers", file=sys.stderr)

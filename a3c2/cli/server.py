@@ -9,6 +9,7 @@ env-step and episode counters.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import tempfile
@@ -71,14 +72,18 @@ def install_stop_signals(on_stop) -> None:
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="run directory: config, metrics, TensorBoard, checkpoints (none: keep nothing)")
 @click.option("--resume", is_flag=True, help="continue the run in --out from its last checkpoint")
+@click.option("--config", "config_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="a run's config.json (as a3c2 train writes it): the run is built from it exactly, "
+                   "flags given on top; with --resume it replaces the checkpoint's")
 @click.option("--progress/--no-progress", default=True, help="show a progress bar")
-def server(preset, env_name, env_args, run, listen, connect, zenoh_config, out, resume, progress, **options):
+def server(preset, env_name, env_args, run, listen, connect, zenoh_config, out, resume, config_file, progress,
+           **options):
     """Serve a run's global networks over Zenoh: ps/update, ps/params, ps/status."""
     run = checked_run_name(run)
     # One thread: the updates are small, and a second torch thread spin-waits on the core the
     # workers need (measured: 0.2 of a core at 15 updates/s, 0.04 with one thread).
     torch.set_num_threads(1)
-    core, counters = build_core(preset, env_args, options, out, resume, env_name)
+    core, counters = build_core(preset, env_args, options, out, resume, env_name, config_file)
     try:
         session = open_session(connect, listen, zenoh_config,
                                connect_timeout_s=CONNECT_TIMEOUT_S if connect else None)
@@ -97,12 +102,14 @@ def server(preset, env_name, env_args, run, listen, connect, zenoh_config, out, 
 
 
 def build_core(preset, env_args, options, out: Path | None, resume: bool,
-               env: str | None = None) -> tuple[ParameterServerCore, dict]:
+               env: str | None = None, config_file: Path | None = None) -> tuple[ParameterServerCore, dict]:
     """The core, fresh or restored from --out; every user error is one line, exit 2."""
     try:
+        given = config_of_file(config_file, preset, env) if config_file is not None else None
         if resume:
-            return resumed_core(preset, env_args, options, out, env)
-        cfg = config_from_options(preset, env_args, options, env)
+            return resumed_core(preset, env_args, options, out, env, given)
+        cfg = (apply_options(given, env_args, options) if given is not None
+               else config_from_options(preset, env_args, options, env))
         if out is not None and out.exists() and any(out.iterdir()):
             raise ConfigError(f"{out} already holds files; choose a new --out directory, or --resume")
         return ParameterServerCore(cfg, EnvShape.probe(cfg)), {}
@@ -112,12 +119,25 @@ def build_core(preset, env_args, options, out: Path | None, resume: bool,
         raise UserError(f"environment {env or preset!r} rejected its arguments: {e}") from None
 
 
-def resumed_core(preset, env_args, options, out: Path | None,
-                 env: str | None = None) -> tuple[ParameterServerCore, dict]:
+def config_of_file(path: Path, preset: str | None, env: str | None) -> Config:
+    """The config a --config file holds (no --preset or --env beside it: the file says both)."""
+    if preset is not None or env is not None:
+        raise ConfigError("--config holds the preset and the env: give it without --preset or --env")
+    try:
+        return Config.from_dict(json.loads(path.read_text()))
+    except OSError as e:
+        raise ConfigError(f"--config {path}: {e.strerror}") from None
+    except (json.JSONDecodeError, TypeError, KeyError, ValueError) as e:
+        raise ConfigError(f"--config {path} is not a run's config.json: {e}") from None
+
+
+def resumed_core(preset, env_args, options, out: Path | None, env: str | None = None,
+                 given: Config | None = None) -> tuple[ParameterServerCore, dict]:
     if out is None:
         raise ConfigError("--resume needs the --out directory of the run to continue")
     _, meta = load_checkpoint(out / CHECKPOINT_DIR)
-    cfg = resumed_config(meta["config"], preset, env_args, options, env)
+    saved = given.to_dict() if given is not None else meta["config"]
+    cfg = resumed_config(saved, preset, env_args, options, env)
     core = ParameterServerCore(cfg, EnvShape.probe(cfg))
     try:
         meta = restore_checkpoint(out, core)

@@ -9,36 +9,17 @@ distributed form is measured against, and the fast path of tests.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
 
 from a3c2.cli.errors import UserError
-from a3c2.cli.options import BOOLEAN_FLAGS, TRAINING_FLAGS, _param_name, config_from_options, training_options
+from a3c2.cli.options import config_from_options, training_options
 from a3c2.config import ConfigError
 from a3c2.cli.local_training import prepare_run_dir, run_in_process
 from a3c2.cli.process_training import TrainingFailed, run_processes
 from a3c2.team_builder import EnvShape
 from envs import UnknownEnvError
-
-
-def server_flags(preset: str | None, env_args, options: dict, env: str | None = None) -> list[str]:
-    """The training flags given to ``a3c2 train``, spelled again for ``a3c2 server``."""
-    flags = (["--preset", preset] if preset is not None else []) + (["--env", env] if env is not None else [])
-    flags += ["--paper"] if options.get("paper") else []
-    for flag, *_ in TRAINING_FLAGS:
-        value = options.get(_param_name(flag))
-        if value is not None:
-            flags += [flag, str(value)]
-    for flag, *_ in BOOLEAN_FLAGS:
-        value = options.get(_param_name(flag))
-        if value is not None:
-            on, off = flag.split("/")
-            flags.append(on if value else off)
-    for item in env_args:
-        flags += ["--env-arg", item]
-    return flags
 
 
 @click.command("train")
@@ -61,7 +42,7 @@ def train(preset, env_name, env_args, out, progress, in_process, **options):
         line = run_in_process(cfg, out, progress)
     else:
         try:
-            line = run_processes(cfg, server_flags(preset, env_args, options, env_name), out, progress)
+            line = run_processes(cfg, out, progress)
         except TrainingFailed as e:
             raise click.ClickException(str(e)) from None
     click.echo(f"done: {line.get('env_steps', 0)} env steps, return {line.get('return_mean', float('nan')):.3f}, "
@@ -80,19 +61,3 @@ def checked_config(preset, env_name, env_args, options):
     except (TypeError, ValueError) as e:
         raise UserError(f"environment {env_name or preset!r} rejected its arguments: {e}") from None
 
-
-def flags_for_config(cfg) -> list[str]:
-    """Flags that make ``a3c2 server`` build exactly ``cfg`` (``a3c2.api.train(processes=True)``);
-    a ConfigError names the fields no flag can carry."""
-    options = {}
-    for flag, field, *_ in TRAINING_FLAGS + BOOLEAN_FLAGS:
-        section, attr = field.split(".")
-        options[_param_name(flag)] = getattr(getattr(cfg, section), attr)
-    env_args = [f"{key}={json.dumps(value)}" for key, value in cfg.env.kwargs.items()]
-    rebuilt = config_from_options(cfg.preset, env_args, options, cfg.env.name).to_dict()
-    wanted = cfg.to_dict()
-    differ = [f"{s}.{k}" for s in wanted if isinstance(wanted[s], dict)
-              for k in wanted[s] if rebuilt[s].get(k) != wanted[s][k]]
-    if differ:
-        raise ConfigError(f"no flag of a3c2 server carries {', '.join(differ)}; train in-process instead")
-    return server_flags(cfg.preset, env_args, options, cfg.env.name)

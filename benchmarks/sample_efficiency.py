@@ -15,7 +15,11 @@ from a side-by-side anchor file (``env_steps_to_first_reach_return``, ``return_a
 ``env_steps_per_s_aggregate`` of each of its runs), so the table compares like with like.
 
     python benchmarks/sample_efficiency.py --configs 64x25@1e-3 32x5@3e-3 160x1@3e-3 \\
-        --seeds 1 2 3 --seconds 60 --out /tmp/se
+        --seeds 1 2 3 --seconds 60 --out /tmp/se --plot /tmp/se/curves.png
+
+``--plot FILE`` draws the return against env steps and against wall time (each configuration's
+mean over seeds, the reference's curve from ``--reference``); ``--plot-only`` draws the runs
+already in ``--out`` without training.
 """
 
 from __future__ import annotations
@@ -144,6 +148,50 @@ def markdown(rows: dict[str, dict], targets: list[float]) -> str:
     return "\n".join(lines)
 
 
+def reference_curves(path: Path) -> dict[str, list[tuple[float, float]]]:
+    """The reference's return against env steps (its 5k-step windows) and against wall time (its
+    20 s bins, drawn at their centres), from its first run in the anchor file."""
+    run = next(iter(json.loads(path.read_text())["peer"].values()))
+    return {"env_steps": [(float(x), float(y)) for x, y in run.get("return_curve_5k_env_step_windows", [])],
+            "time": [(20.0 * k + 10.0, float(y)) for k, y in enumerate(run.get("return_20s_bins", []))]}
+
+
+def plot_curves(out_png: Path, groups: dict[str, list[Path]], reference: Path | None) -> None:
+    """Two panels, the training return against env steps and against wall time (log axes, so the
+    reference's 100 s and our seconds fit one figure): each configuration's mean over seeds with a
+    band of one standard deviation, and the reference's curve."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from a3c2.learning_curves import Group, load_run
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), dpi=120)
+    ref = reference_curves(reference) if reference else {}
+    for ax, x in zip(axes, ("env_steps", "time")):
+        for key, dirs in groups.items():
+            grid, mean, std = Group(key, [load_run(d) for d in dirs]).curve(x, "return_mean")
+            keep = grid > 0
+            (line,) = ax.plot(grid[keep], mean[keep], label=key, linewidth=1.5)
+            ax.fill_between(grid[keep], (mean - std)[keep], (mean + std)[keep], color=line.get_color(),
+                            alpha=0.15, linewidth=0)
+        if ref.get(x):
+            xs, ys = zip(*ref[x])
+            ax.plot(xs, ys, "k--", marker="o", markersize=3, label="reference (2 threads)")
+        ax.axhline(20, color="grey", linewidth=0.7)
+        ax.set_xscale("log")
+        ax.set_xlabel("environment steps" if x == "env_steps" else "wall time (s)")
+        ax.set_ylabel("training return (sampled)")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.suptitle("hidden-reward, CC = 20: return against env steps and wall time (BxT@lr, 2 workers)")
+    fig.tight_layout()
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--preset", default="hidden-reward")
@@ -154,7 +202,13 @@ def main(argv=None) -> int:
     ap.add_argument("--targets", type=float, nargs="+", default=[10.0, 20.0, 25.0])
     ap.add_argument("--reference", type=Path, help="side-by-side anchor json of the reference's runs")
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--plot", type=Path, help="also draw the curves into this .png")
+    ap.add_argument("--plot-only", action="store_true", help="draw the runs already in --out, train nothing")
     args = ap.parse_args(argv)
+    run_dirs = {cfg.key: [args.out / f"{cfg.key}-s{seed}" for seed in args.seeds] for cfg in args.configs}
+    if args.plot_only:
+        plot_curves(args.plot or args.out / "sample_efficiency.png", run_dirs, args.reference)
+        return 0
     args.out.mkdir(parents=True, exist_ok=True)
     results, rows = {}, {}
     if args.reference:
@@ -171,6 +225,8 @@ def main(argv=None) -> int:
         rows[cfg.key] = summarize(runs, args.targets)
     (args.out / "sample_efficiency.json").write_text(json.dumps({"runs": results, "medians": rows}, indent=2))
     print(markdown(rows, args.targets))
+    if args.plot:
+        plot_curves(args.plot, run_dirs, args.reference)
     return 0
 
 

@@ -62,3 +62,21 @@ def test_configs_parse_and_a_bad_one_says_the_form():
     assert se.RolloutConfig.parse("32x5@3e-3") == se.RolloutConfig(32, 5, 3e-3)
     with pytest.raises(Exception, match="BxT@LR"):
         se.RolloutConfig.parse("32-5")
+
+
+def test_curves_are_drawn_beside_the_references(tmp_path):
+    anchor = tmp_path / "anchor.json"
+    anchor.write_text(json.dumps({"peer": {"a": {"return_curve_5k_env_step_windows": [[25_000, 2.9], [100_000, 20.8]],
+                                                 "return_20s_bins": [2.6, 2.8, 12.9]}}}))
+    assert se.reference_curves(anchor) == {"env_steps": [(25_000.0, 2.9), (100_000.0, 20.8)],
+                                           "time": [(10.0, 2.6), (30.0, 2.8), (50.0, 12.9)]}
+    dirs = []
+    for seed in (1, 2):
+        run = tmp_path / f"32x5@0.003-s{seed}"
+        run.mkdir()
+        (run / "config.json").write_text(json.dumps({"preset": "hidden-reward", "train": {"seed": seed}}))
+        (run / "metrics.jsonl").write_text("\n".join(json.dumps(line) for line in RUN))
+        dirs.append(run)
+    out = tmp_path / "curves.png"
+    se.plot_curves(out, {"32x5@0.003": dirs}, anchor)
+    assert out.stat().st_size > 10_000

@@ -31,7 +31,7 @@ from a3c2.cli.local_training import prepare_run_dir, run_in_process
 from a3c2.team_builder import EnvShape
 from a3c2.team_policy import TeamPolicy
 from a3c2.trained_team import load_run, team_from_run
-from envs import imported
+from envs import contract, imported
 
 __all__ = ["make_config", "train", "evaluate", "load_policy", "env_path", "TeamPolicy"]
 
@@ -113,7 +113,7 @@ def load_policy(run_dir, greedy: bool = True, seed: int = 0, p_loss: float | Non
     try:
         agents = list(env.possible_agents)
         obs_dims = [int(np.prod(env.observation_space(a).shape)) for a in agents]
-        graph_roles = int(getattr(env, "graph_roles", 0))
+        graph_roles = contract.graph_roles(env)
     finally:
         env.close()
     return TeamPolicy(cfg, team, agents, obs_dims, graph_roles, greedy=greedy, seed=seed)

@@ -12,6 +12,7 @@ import envs
 from a3c2.channel import message_dim
 from a3c2.config import Config
 from a3c2.wire import WireError
+from envs import contract
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,7 @@ def layout_of(env, cfg: Config) -> TeamLayout:
         obs_dims=tuple(int(np.prod(env.observation_space(a).shape)) for a in agents),
         num_actions=tuple(int(env.action_space(a).n) for a in agents),
         message_dim=message_dim(cfg.channel, len(agents), cfg.model.comm_channels),
-        graph_roles=int(getattr(env, "graph_roles", 0)),
+        graph_roles=contract.graph_roles(env),
     )
 
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from deploy.messages import Observation
 from deploy.team_layout import TeamLayout
+from envs import contract
 from envs.vector import hearing
 
 
@@ -79,8 +80,8 @@ class WorldCore:
         check_miss_action(team, miss_action)
         self.env, self.team, self.seed, self.miss_action = env, team, seed, miss_action
         self.num_agents = len(team.agents)
-        self.restricted = restricts_hearing(env)
-        self.shared = shares_reward(env)
+        self.restricted = contract.restricts_hearing(env)
+        self.shared = contract.shared_reward(env)
         self._index = {a: j for j, a in enumerate(team.agents)}
         self.counters = WorldCounters()
         self.episode = -1
@@ -170,10 +171,7 @@ class WorldCore:
         self._return += float(r.max() if self.shared else r.sum())
 
     def _close_episode(self, infos: dict) -> EpisodeEnd:
-        if hasattr(self.env, "episode_metrics"):
-            metrics = dict(self.env.episode_metrics())
-        else:
-            metrics = dict(next((i for i in infos.values() if i), {}))
+        metrics = contract.episode_metrics(self.env, infos)
         record = {"return": self._return, "length": self.t, **metrics}
         return EpisodeEnd(record, self._missed, self._defaulted)
 
@@ -184,15 +182,4 @@ def check_miss_action(team: TeamLayout, miss_action: str | int) -> None:
                          f"got {miss_action!r}")
 
 
-def restricts_hearing(env) -> bool:
-    """Whether the environment's communication graph restricts who hears whom (as the
-    vectorized forms decide it: a core's ``has_graph``, or a ParallelEnv's own flag)."""
-    core = getattr(env, "core", None)
-    if core is not None:
-        return bool(core.has_graph)
-    return hasattr(env, "communication_graph") and bool(getattr(env, "has_graph", False))
 
-
-def shares_reward(env) -> bool:
-    core = getattr(env, "core", None)
-    return bool(core.shared_reward if core is not None else getattr(env, "shared_reward", False))

@@ -209,6 +209,10 @@ class CoreParallelEnv(ParallelEnv):
         return self.core.episode_metrics(0)
 
     @property
+    def has_graph(self) -> bool:
+        return bool(self.core.has_graph)
+
+    @property
     def graph_roles(self) -> int:
         return int(self.core.graph_roles)
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from envs import contract
 from envs.action_check import check_actions
 from envs.core import BatchedCore
 
@@ -167,15 +168,15 @@ class ParallelVecEnv(VecEnv):
         self._index = {a: j for j, a in enumerate(self.agent_names)}
         self.obs_dims = tuple(int(np.prod(first.observation_space(a).shape)) for a in self.agent_names)
         self.num_actions = tuple(int(first.action_space(a).n) for a in self.agent_names)
-        self.roles = tuple(getattr(first, "roles", None) or ["agent"] * self.num_agents)
-        self.has_graph = hasattr(first, "communication_graph") and getattr(first, "has_graph", False)
-        self.graph_roles = int(getattr(first, "graph_roles", 0)) if self.has_graph else 0
-        self.shared_reward = bool(getattr(first, "shared_reward", False))
+        self.roles = contract.roles(first, self.num_agents)
+        self.has_graph = contract.restricts_hearing(first)
+        self.graph_roles = contract.graph_roles(first)
+        self.shared_reward = contract.shared_reward(first)
         self._seed = seed
         self._obs = np.zeros((num_envs, self.num_agents, max(self.obs_dims)), np.float32)
         self._alive = np.zeros((num_envs, self.num_agents), bool)
         self._book = EpisodeBook(num_envs, self.shared_reward)
-        self.state_dim = int(np.asarray(first.state()).size) if hasattr(first, "state") and _has_state(first) else 0
+        self.state_dim = contract.state_dim(first)
 
     def reset(self, seed: int | None = None) -> VecStep:
         seed = self._seed if seed is None else seed
@@ -211,8 +212,7 @@ class ParallelVecEnv(VecEnv):
         self._book.add(rewards)
         for b in np.flatnonzero(done):
             env = self.envs[b]
-            metrics = env.episode_metrics() if hasattr(env, "episode_metrics") else {}
-            episodes.append(self._book.close(b, metrics))
+            episodes.append(self._book.close(b, contract.episode_metrics(env)))
             self._reset_copy(b, None)
         return VecStep(self._obs.copy(), rewards, agent_done, done, truncated, self._alive.copy(),
                        self._graph(), episodes)
@@ -257,10 +257,3 @@ def hearing(env, index: dict[str, int], graph_roles: int) -> np.ndarray:
             g[index[receiver], index[s]] = 1
     return g
 
-
-def _has_state(env) -> bool:
-    try:
-        env.state()
-    except (NotImplementedError, AttributeError, TypeError):
-        return False
-    return True

@@ -65,6 +65,9 @@ class WorkerReport:
 class ParameterService(Protocol):
     def config(self) -> dict: ...
 
+    def expect(self, shapes: dict) -> None:
+        """The team's parameter shapes: replies with other parameters are refused from now on."""
+
     def fetch(self) -> Snapshot: ...
 
     def push(self, push: GradientPush) -> PushReply: ...

@@ -123,16 +123,24 @@ def check_tensors(
             array = received.get(group, {}).get(name)
             if array is None:
                 raise WireError("missing_tensor", f"tensor {group}/{name} is missing")
-            _check_one_tensor(f"{group}/{name}", array, tuple(shape), np.dtype(dtype))
+            check_array(f"tensor {group}/{name}", array, tuple(shape), np.dtype(dtype))
 
 
-def _check_one_tensor(label: str, array: np.ndarray, shape: tuple[int, ...], dtype: np.dtype) -> None:
+def check_array(label: str, array: np.ndarray, shape: tuple[int, ...], dtype: np.dtype) -> None:
+    """Refuse an array that is not exactly ``shape`` and ``dtype``, or (floats) holds NaN/Inf."""
     if array.shape != shape:
-        raise WireError("bad_shape", f"tensor {label} has shape {list(array.shape)}, expected {list(shape)}")
+        raise WireError("bad_shape", f"{label} has shape {list(array.shape)}, expected {list(shape)}")
     if array.dtype != dtype:
-        raise WireError("bad_dtype", f"tensor {label} has dtype {array.dtype}, expected {dtype}")
+        raise WireError("bad_dtype", f"{label} has dtype {array.dtype}, expected {dtype}")
     if array.dtype in _FLOAT_DTYPES and not np.isfinite(array).all():
-        raise WireError("not_finite", f"tensor {label} holds NaN or Inf")
+        raise WireError("not_finite", f"{label} holds NaN or Inf")
+
+
+def check_finite_groups(groups: Mapping[str, Mapping[str, np.ndarray]]) -> None:
+    """Refuse tensor groups that hold anything but finite float32 arrays (shapes not known yet)."""
+    for group, tensors in groups.items():
+        for name, array in tensors.items():
+            check_array(f"tensor {group}/{name}", array, array.shape, np.dtype("float32"))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -253,3 +261,44 @@ def _unpack_map(data: bytes) -> dict[str, Any]:
     if type(message.get("schema")) is not int or not all(isinstance(message.get(f), str) for f in ("kind", "run")):
         raise WireError("malformed", "message lacks an int schema and str kind and run")
     return message
+
+
+# ---------------------------------------------------------------------------------------------
+# Fields of a decoded message: each reader returns the field or refuses the message
+
+
+def typed(message: Mapping[str, Any], field: str, kind: type) -> Any:
+    """The field, which must be exactly of ``kind`` (bool is an int subclass: True is no count)."""
+    value = message.get(field)
+    if type(value) is not kind:
+        raise WireError("malformed", f"field {field!r} must be a {kind.__name__}, got {type(value).__name__}")
+    return value
+
+
+def count(message: Mapping[str, Any], field: str, minimum: int = 0) -> int:
+    """An int field of at least ``minimum``."""
+    value = typed(message, field, int)
+    if value < minimum:
+        raise WireError("malformed", f"field {field!r} must be >= {minimum}, got {value}")
+    return value
+
+
+def numbers(value: Any, what: str) -> dict[str, float | int | bool]:
+    """A map of name -> number (an episode's metrics, a report's losses)."""
+    if not isinstance(value, dict) or not all(
+            isinstance(k, str) and isinstance(v, (int, float, bool)) for k, v in value.items()):
+        raise WireError("malformed", f"{what} must be a map of name -> number")
+    return value
+
+
+def array_field(message: Mapping[str, Any], field: str) -> np.ndarray:
+    if field not in message:
+        raise WireError("malformed", f"field {field!r} is missing")
+    return decode_array(message[field])
+
+
+def checked_array(message: Mapping[str, Any], field: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+    """An array field of exactly ``shape`` and ``dtype``, finite where it is floats."""
+    array = array_field(message, field)
+    check_array(field, array, shape, np.dtype(dtype))
+    return array

@@ -25,10 +25,11 @@ import numpy as np
 
 from a3c2 import transport
 from a3c2.config import config_from_preset
+from a3c2.protocol.training import encode_push
 from a3c2.service import GradientPush
 from a3c2.team_builder import EnvShape
 from parameter_server.core import ParameterServerCore
-from worker.zenoh_service import ZenohParameterService, encode_push
+from worker.zenoh_service import ZenohParameterService
 
 WARMUP = 20
 

@@ -27,7 +27,7 @@ with the GIL released. With more workers than cores the numbers measure the mach
 the server (docs/SCALING.md).
 
 ``--cost`` instead times, in-process and without Zenoh, each step of one push as the server and
-a worker do it (``parameter_server/messages.py``, ``ParameterServerCore``).
+a worker do it (``a3c2/protocol/training.py``, ``ParameterServerCore``).
 
     python benchmarks/ps_throughput.py                               # loopback, 1..32 workers
     python benchmarks/ps_throughput.py --hosts 2 --out hosts2.json   # namespaces, 2 worker hosts
@@ -402,9 +402,8 @@ def cost(preset: str, repeats: int) -> dict:
     from a3c2 import wire
     from a3c2.config import config_from_preset
     from a3c2.team_builder import EnvShape
-    from parameter_server import messages
+    from a3c2.protocol import training as messages
     from parameter_server.core import ParameterServerCore, check_groups_of_arrays
-    from worker.zenoh_service import decode_reply, encode_push, writable_params
 
     torch.set_num_threads(1)  # as a3c2 server does
     cfg = config_from_preset(preset).check()
@@ -427,7 +426,7 @@ def cost(preset: str, repeats: int) -> dict:
 
     for i in range(20 + repeats):
         base = core.version
-        payload = timed("worker: encode_push (flatten + msgpack)", encode_push, run, "inc",
+        payload = timed("worker: encode_push (flatten + msgpack)", messages.encode_push, run, "inc",
                         GradientPush("w", 10**9 + i, base, grads))
         _, push, _ = timed("server: decode_push (unpack, copy, unflatten)", messages.decode_push, payload, run,
                            limit, layouts)
@@ -441,8 +440,8 @@ def cost(preset: str, repeats: int) -> dict:
         core._snapshot = Snapshot(core.version, snapshot)
         _, blob = timed("server: pack parameters (ParamBytes)", param_bytes.current)
         reply = timed("server: push_reply (splice)", messages.push_reply, run, core.version, 0, blob)
-        message = timed("worker: decode reply", decode_reply, reply, "push_reply", run)
-        timed("worker: copy parameters (writable_params)", writable_params, message["params"])
+        timed("worker: decode reply (check shapes and finite, copy)", messages.decode_push_reply, reply, run,
+              core.expected)
         # the whole server side as the update thread runs it, for a check of the sum
         started = time.perf_counter()
         _, push, _ = messages.decode_push(payload, run, limit, layouts)

@@ -31,7 +31,7 @@ from typing import Callable, Generic, TypeVar
 
 import zenoh
 
-from deploy.messages import is_stop
+from a3c2.protocol.control import is_stop
 
 MESSAGE_SLOTS = 2
 Obs = TypeVar("Obs")

@@ -33,11 +33,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from a3c2.wire import WireError, decode_array, decode_message, encode_array, encode_message
+from a3c2 import wire
+from a3c2.wire import WireError, decode_message, encode_array, encode_message
 from deploy.team_layout import TeamLayout
 
 OBS, ACT, REPORT, MSG = "deploy_obs", "deploy_act", "deploy_report", "deploy_msg"
-STOP = "stop"  # the run's ctl/stop, as the training processes write it
 MAX_STEP_BYTES = 1 << 16  # an observation, action or message; generous for J = 40
 MAX_REPORT_BYTES = 8 << 20  # a report carries up to MAX_LATENCY_SAMPLES float32 latencies
 MAX_LATENCY_SAMPLES = 500_000
@@ -114,21 +114,8 @@ def encode_report(run: str, team: TeamLayout, r: Report) -> bytes:
                                         "latency_us": encode_array(latency), "faults": dict(r.faults)})
 
 
-def encode_stop(run: str, reason: str) -> bytes:
-    return encode_message(STOP, run, {"reason": reason})
-
-
 # ---------------------------------------------------------------------------------------------
 # Decoding
-
-
-def is_stop(data: bytes, run: str) -> bool:
-    """Only a well-formed stop of this run counts: a stray publication must not end it."""
-    try:
-        decode_message(data, STOP, run, 1 << 16)
-    except WireError:
-        return False
-    return True
 
 
 def decode_observation(data: bytes, run: str, team: TeamLayout, expected_agent: int) -> Observation:
@@ -137,11 +124,11 @@ def decode_observation(data: bytes, run: str, team: TeamLayout, expected_agent: 
     j = len(team.agents)
     hears = m.get("prev_hears", None)
     return Observation(
-        agent=agent, episode=_count(m, "episode"), step=_count(m, "step"), ended=_flag(m, "ended"),
-        obs=_finite_floats(m, "obs", (team.obs_dims[agent],)),
-        prev_senders=_bools(m, "prev_senders", j),
+        agent=agent, episode=wire.count(m, "episode"), step=wire.count(m, "step"), ended=wire.typed(m, "ended", bool),
+        obs=wire.checked_array(m, "obs", (team.obs_dims[agent],), np.float32),
+        prev_senders=wire.checked_array(m, "prev_senders", (j,), bool),
         prev_hears=None if hears is None else _roles(m, "prev_hears", j, max(team.graph_roles, 1)),
-        prev_acted=_bools(m, "prev_acted", j), sent_ns=_count(m, "sent_ns"))
+        prev_acted=wire.checked_array(m, "prev_acted", (j,), bool), sent_ns=wire.count(m, "sent_ns"))
 
 
 def decode_from_agent(data: bytes, run: str, team: TeamLayout, expected_agent: int) -> Action | Report:
@@ -157,14 +144,14 @@ def decode_from_agent(data: bytes, run: str, team: TeamLayout, expected_agent: i
     action = m.get("action")
     if type(action) is not int or not 0 <= action < team.num_actions[agent]:
         raise WireError("bad_action", f"action {action!r} is not in [0, {team.num_actions[agent]})")
-    return Action(agent, _count(m, "episode"), _count(m, "step"), action, _count(m, "sent_ns"))
+    return Action(agent, wire.count(m, "episode"), wire.count(m, "step"), action, wire.count(m, "sent_ns"))
 
 
 def decode_msg(data: bytes, run: str, team: TeamLayout, expected_agent: int) -> Message:
     m = decode_message(data, MSG, run, MAX_STEP_BYTES)
     agent = _agent_field(m, team, expected_agent)
-    return Message(agent, _count(m, "episode"), _count(m, "step"),
-                   _finite_floats(m, "content", (team.message_dim,)), _count(m, "sent_ns"))
+    return Message(agent, wire.count(m, "episode"), wire.count(m, "step"),
+                   wire.checked_array(m, "content", (team.message_dim,), np.float32), wire.count(m, "sent_ns"))
 
 
 def _report(m: dict, team: TeamLayout, expected_agent: int) -> Report:
@@ -173,7 +160,7 @@ def _report(m: dict, team: TeamLayout, expected_agent: int) -> Report:
     if not isinstance(counters, dict) or not all(
             isinstance(k, str) and type(v) is int and v >= 0 for k, v in counters.items()):
         raise WireError("malformed", "report counters must map names to non-negative ints")
-    latency = _array(m, "latency_us")
+    latency = wire.array_field(m, "latency_us")
     if latency.dtype != np.float32 or latency.ndim != 1 or latency.size > MAX_LATENCY_SAMPLES:
         raise WireError("bad_shape", "latency_us must be a 1-d float32 array")
     faults = m.get("faults")
@@ -190,47 +177,8 @@ def _agent_field(m: dict, team: TeamLayout, expected: int) -> int:
     return index
 
 
-def _count(m: dict, name: str) -> int:
-    value = m.get(name)
-    if type(value) is not int or value < 0:
-        raise WireError("malformed", f"{name} must be a non-negative int, got {value!r}")
-    return value
-
-
-def _flag(m: dict, name: str) -> bool:
-    value = m.get(name)
-    if type(value) is not bool:
-        raise WireError("malformed", f"{name} must be a bool, got {value!r}")
-    return value
-
-
-def _array(m: dict, name: str) -> np.ndarray:
-    if name not in m:
-        raise WireError("malformed", f"{name} is missing")
-    return decode_array(m[name])
-
-
-def _finite_floats(m: dict, name: str, shape: tuple[int, ...]) -> np.ndarray:
-    a = _array(m, name)
-    if a.dtype != np.float32 or a.shape != shape:
-        raise WireError("bad_shape", f"{name} is {a.dtype}{list(a.shape)}, expected float32{list(shape)}")
-    if not np.isfinite(a).all():
-        raise WireError("not_finite", f"{name} holds NaN or Inf")
-    return a
-
-
 def _roles(m: dict, name: str, j: int, most: int) -> np.ndarray:
-    a = _array(m, name)
-    if a.dtype != np.uint8 or a.shape != (j,):
-        raise WireError("bad_shape", f"{name} is {a.dtype}{list(a.shape)}, expected uint8[{j}]")
+    a = wire.checked_array(m, name, (j,), np.uint8)
     if a.max(initial=0) > most:
         raise WireError("bad_value", f"{name} holds a role outside 0..{most}")
     return a
-
-
-def _bools(m: dict, name: str, j: int) -> np.ndarray:
-    a = _array(m, name)
-    if a.dtype != np.bool_ or a.shape != (j,):
-        raise WireError("bad_shape", f"{name} is {a.dtype}{list(a.shape)}, expected bool[{j}]")
-    return a
-

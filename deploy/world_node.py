@@ -21,9 +21,10 @@ import numpy as np
 import zenoh
 
 from a3c2.keys import RunKeys
+from a3c2.protocol.control import encode_stop
 from a3c2.transport import open_session
 from a3c2.wire import WireError
-from deploy.messages import Action, Report, decode_from_agent, encode_observation, encode_stop
+from deploy.messages import Action, Report, decode_from_agent, encode_observation
 from deploy.world_core import EpisodeEnd, WorldCore, WorldRun
 
 

@@ -20,6 +20,9 @@ class InProcessService:
     def config(self) -> dict:
         return self.core.cfg.to_dict()
 
+    def expect(self, shapes) -> None:
+        pass  # the core and the worker's team are built from one config in one process
+
     def fetch(self) -> Snapshot:
         return self.core.snapshot()
 

@@ -31,9 +31,10 @@ import zenoh
 from tqdm import tqdm
 
 from a3c2.keys import RunKeys
+from a3c2.protocol import training as protocol
+from a3c2.protocol.control import encode_stop
 from a3c2.run_log import RunLog
 from a3c2.wire import WireError
-from parameter_server import messages
 from parameter_server.checkpointing import write_checkpoint
 from parameter_server.core import ParameterServerCore
 
@@ -57,9 +58,9 @@ class ParameterServerProcess:
         self.stop_requested = threading.Event()
         self.stop_reason = ""
         self.stopping = threading.Event()
-        self.params = messages.ParamBytes(core)
-        self.layouts = messages.group_layouts(core.expected)
-        self.limit_bytes = messages.request_limit_bytes(core.expected)
+        self.params = protocol.ParamBytes(core)
+        self.layouts = protocol.group_layouts(core.expected)
+        self.limit_bytes = protocol.request_limit_bytes(core.expected)
         self.config_dict = cfg.to_dict()
         self.alive: frozenset[str] = frozenset()  # replaced whole, so the update thread reads it safely
         self.applied_by: Counter[str] = Counter()
@@ -140,7 +141,7 @@ class ParameterServerProcess:
     def _shut_down(self, reason: str) -> None:
         self.stopping.set()
         self.say(f"stopping: {reason}; telling the workers")
-        self.session.put(self.keys.ctl_stop, messages.stop_message(self.keys.run, reason))
+        self.session.put(self.keys.ctl_stop, encode_stop(self.keys.run, reason))
         deadline = time.monotonic() + LEAVE_GRACE_S
         while self.alive and time.monotonic() < deadline:
             time.sleep(WATCH_PERIOD_S)
@@ -163,37 +164,37 @@ class ParameterServerProcess:
                 except Exception as error:  # a bug must not stop the server: the caller gets a code
                     self.core.count_rejected("internal")
                     self.say(f"internal error answering {kind}: {type(error).__name__}: {error}")
-                    self._try_reply_err(query, messages.error_reply(self.keys.run, "internal", str(error), self.core.version))
+                    self._try_reply_err(query, protocol.error_reply(self.keys.run, "internal", str(error), self.core.version))
 
     def _answer(self, kind: str, query: zenoh.Query) -> None:
         if kind == "update":
             self._answer_update(query)
         elif kind == "params":
             version, blob = self.params.current()
-            query.reply(self.keys.ps_params, messages.params_reply(
+            query.reply(self.keys.ps_params, protocol.params_reply(
                 self.keys.run, version, blob, self.config_dict, self.stopping.is_set()))
         else:
-            query.reply(self.keys.ps_status, messages.status_reply(self.keys.run, self.status()))
+            query.reply(self.keys.ps_status, protocol.status_reply(self.keys.run, self.status()))
 
     def _answer_update(self, query: zenoh.Query) -> None:
         run = self.keys.run
         data = query.payload.to_bytes() if query.payload is not None else b""
         try:
-            worker, push, wants_params = messages.decode_push(data, run, self.limit_bytes, self.layouts)
+            worker, push, wants_params = protocol.decode_push(data, run, self.limit_bytes, self.layouts)
         except WireError as error:
             self.core.count_rejected(error.code)
-            query.reply_err(messages.error_reply(run, error.code, error.message, self.core.version))
+            query.reply_err(protocol.error_reply(run, error.code, error.message, self.core.version))
             return
         if self.stopping.is_set():
-            query.reply_err(messages.error_reply(run, "stopping", "the run is over", self.core.version))
+            query.reply_err(protocol.error_reply(run, "stopping", "the run is over", self.core.version))
             return
         reply = self.core.push(push)
         if not reply.accepted:  # counted by the core
-            query.reply_err(messages.error_reply(run, reply.error, reply.detail, reply.version))
+            query.reply_err(protocol.error_reply(run, reply.error, reply.detail, reply.version))
             return
         self.applied_by[worker] += 1
         blob = self.params.current()[1] if wants_params else None
-        query.reply(self.keys.ps_update, messages.push_reply(run, reply.version, reply.version - 1 - push.base_version, blob))
+        query.reply(self.keys.ps_update, protocol.push_reply(run, reply.version, reply.version - 1 - push.base_version, blob))
 
     @staticmethod
     def _try_reply_err(query: zenoh.Query, payload: bytes) -> None:
@@ -216,7 +217,7 @@ class ParameterServerProcess:
 
     def _on_stats(self, key: str, data: bytes) -> None:
         try:
-            report = messages.decode_stats(data, self.keys.run, self.keys.worker_of(key))
+            report = protocol.decode_stats(data, self.keys.run, self.keys.worker_of(key))
         except (WireError, ValueError) as error:
             self.stats_rejected[getattr(error, "code", "malformed")] += 1
             return
@@ -278,9 +279,9 @@ class ParameterServerProcess:
             "agent_steps": self.log.agent_steps,
             "episodes": self.log.episodes,
             "max_steps": self.core.cfg.train.max_steps,
-            "return_mean": messages.finite_or_none(line.get("return_mean", float("nan"))),
-            "env_steps_per_s": messages.finite_or_none(line.get("env_steps_per_s", float("nan"))),
-            "updates_per_s": messages.finite_or_none(line.get("updates_per_s", float("nan"))),
+            "return_mean": protocol.finite_or_none(line.get("return_mean", float("nan"))),
+            "env_steps_per_s": protocol.finite_or_none(line.get("env_steps_per_s", float("nan"))),
+            "updates_per_s": protocol.finite_or_none(line.get("updates_per_s", float("nan"))),
             "uptime_s": time.monotonic() - self.started,
             "stopping": self.stopping.is_set(),
         }

@@ -21,8 +21,8 @@ import pytest
 
 from a3c2 import transport, wire
 from a3c2.keys import RunKeys
+from a3c2.protocol.training import encode_push
 from a3c2.service import GradientPush
-from worker.zenoh_service import encode_push
 
 A3C2 = [sys.executable, "-m", "a3c2"]
 # A small team and few envs: the point is the processes, not learning.

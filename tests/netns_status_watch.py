@@ -14,10 +14,9 @@ import argparse
 import json
 import time
 
-from a3c2 import transport, wire
+from a3c2 import transport
 from a3c2.keys import RunKeys
-
-MAX_STATUS_BYTES = 1 << 24
+from a3c2.protocol.training import decode_status
 
 
 def main(run: str, connect: list[str], config_file: str | None, period: float, timeout: float) -> None:
@@ -25,7 +24,7 @@ def main(run: str, connect: list[str], config_file: str | None, period: float, t
     with transport.open_session(connect, (), config_file, connect_timeout_s=30) as session:
         while True:
             result = transport.query(session, key, None, timeout)
-            status = wire.decode_message(result.payload, "status", run, MAX_STATUS_BYTES) if result.ok else None
+            status = decode_status(result.payload, run) if result.ok else None
             print(json.dumps({"t": time.monotonic(), "status": status}), flush=True)
             time.sleep(period)  # the sampling period of the series, not a synchronisation
 

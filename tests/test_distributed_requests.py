@@ -54,16 +54,9 @@ def message(client, run=None, kind="push", **changes):
     return wire.encode_message(kind, run or client.run, body(client, **changes))
 
 
-def named_grads(client, edit):
+def named_grads(client):
     _, params = client.params()
-    grads = {g: {n: np.zeros(a.shape, np.float32) for n, a in t.items()} for g, t in params.items()}
-    edit(grads)
-    return wire.encode_tensor_groups(grads)
-
-
-def first(grads):
-    g = sorted(grads)[0]
-    return g, sorted(grads[g])[0]
+    return wire.encode_tensor_groups({g: {n: np.zeros(a.shape, np.float32) for n, a in t.items()} for g, t in params.items()})
 
 
 def spoil_flat(client, fn):
@@ -100,21 +93,14 @@ CASES = {
     "missing push_id": ("malformed", lambda c: message(c, push_id=None)),
     "push_id True": ("malformed", lambda c: message(c, push_id=True)),
     "bad worker name": ("malformed", lambda c: message(c, worker="a/b")),
-    "both gradient forms": ("malformed", lambda c: message(c, grads={})),
+    "named gradients (the flat buffers are the one form)": ("malformed", lambda c: message(c, flat_grads=None, grads=named_grads(c))),
+    "flat_grads not a map": ("malformed", lambda c: message(c, flat_grads=[1, 2])),
     "array with extra fields": ("bad_array", lambda c: message(c, flat_grads={"g": {"dtype": "float32", "shape": [1], "data": b"1234", "x": 1}})),
     "unknown dtype": ("bad_array", lambda c: message(c, flat_grads={"g": {"dtype": "complex64", "shape": [1], "data": b"12345678"}})),
     "unknown group": ("unknown_group", lambda c: message(c, flat_grads={**flat_grads(c)[0], "intruder": wire.encode_array(np.zeros(3, np.float32))})),
     "missing group": ("missing_tensor", lambda c: message(c, flat_grads={})),
-    "unknown tensor": ("unknown_tensor", lambda c: message(c, flat_grads=None, grads=named_grads(
-        c, lambda d: d[first(d)[0]].update(intruder=np.zeros(2, np.float32))))),
-    "missing tensor": ("missing_tensor", lambda c: message(c, flat_grads=None, grads=named_grads(
-        c, lambda d: d[first(d)[0]].pop(first(d)[1])))),
-    "wrong shape (per tensor)": ("bad_shape", lambda c: message(c, flat_grads=None, grads=named_grads(
-        c, lambda d: d[first(d)[0]].update({first(d)[1]: np.zeros((1, 2, 3), np.float32)})))),
     "wrong shape (flat buffer too short)": ("bad_shape", lambda c: message(c, flat_grads=spoil_flat(c, lambda f: f[:-1]))),
     "wrong dtype (float64)": ("bad_dtype", lambda c: message(c, flat_grads=spoil_flat(c, lambda f: f.astype(np.float64)))),
-    "wrong dtype (int32 tensor)": ("bad_dtype", lambda c: message(c, flat_grads=None, grads=named_grads(
-        c, lambda d: d[first(d)[0]].update({first(d)[1]: d[first(d)[0]][first(d)[1]].astype(np.int32)})))),
     "NaN": ("not_finite", lambda c: message(c, flat_grads=spoil_flat(c, nan_at_0))),
     "Inf": ("not_finite", lambda c: message(c, flat_grads=spoil_flat(c, inf_at_end))),
     "over the size limit": ("too_large", lambda c: message(c, padding=b"\0" * (8 << 20))),

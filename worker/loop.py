@@ -35,6 +35,7 @@ class WorkerLoop:
         shape = EnvShape.of(self.vec)
         self.team = build_team(cfg, shape, seed)
         self.channel = build_channel(cfg, shape)
+        service.expect(self.team.shapes())
         snap = service.fetch()
         self.team.load_param_arrays(snap.params)
         self.version = snap.version

@@ -15,9 +15,9 @@ from typing import Callable
 
 import zenoh
 
-from a3c2 import wire
-from a3c2.config import Config
+from a3c2.config import Config, ConfigError
 from a3c2.keys import RunKeys
+from a3c2.protocol.control import is_stop
 from a3c2.seeding import id_stream, stream_seed
 from a3c2.transport import TransportError, is_refusal, open_session
 from worker.loop import WorkerLoop
@@ -80,17 +80,17 @@ def run_worker(session: zenoh.Session, run: str, worker_id: str, stop: threading
 
 
 def worker_config(config: dict, envs_per_worker: int | None) -> Config:
+    """The run's config as the server sent it; one this build cannot run is a ConfigError."""
     cfg = Config.from_dict(config)
     if envs_per_worker is not None:
         cfg.train.envs_per_worker = envs_per_worker
-    return cfg.check()
+    try:
+        return cfg.check()
+    except (TypeError, ValueError) as error:  # a field of the wrong type (ConfigError is a ValueError)
+        raise ConfigError(str(error)) from None
 
 
 def _on_stop(sample: zenoh.Sample, run: str, stop: threading.Event) -> None:
-    # Only a well-formed stop of this run counts: a stray publication must not end training.
-    try:
-        wire.decode_message(sample.payload.to_bytes(), "stop", run, 1 << 16)
-    except wire.WireError:
-        return
-    stop.set()
+    if is_stop(sample.payload.to_bytes(), run):
+        stop.set()
 

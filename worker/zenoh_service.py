@@ -22,11 +22,11 @@ import time
 from collections import Counter
 from typing import Callable
 
-import numpy as np
 import zenoh
 
-from a3c2 import wire
 from a3c2.keys import RunKeys
+from a3c2.protocol import training as protocol
+from a3c2.protocol.training import Shapes
 from a3c2.service import GradientPush, PushReply, Snapshot, WorkerReport
 from a3c2.transport import TransportError, query
 from a3c2.wire import WireError
@@ -35,7 +35,6 @@ PUSH_TIMEOUT_S = 30.0  # generous: on 2 busy cores a reply can wait behind other
 FETCH_TIMEOUT_S = 30.0
 BACKOFF_FIRST_S = 0.1
 BACKOFF_MAX_S = 2.0
-MAX_REPLY_BYTES = 1 << 30
 
 
 class StopRequested(Exception):
@@ -73,6 +72,7 @@ class ZenohParameterService:
         self.say = say
         self.server = ServerWait(say, stop)
         self._config: dict | None = None
+        self._shapes: Shapes | None = None
         self._stats = session.declare_publisher(self.keys.stats(worker_id), congestion_control=zenoh.CongestionControl.DROP)
 
     # --- ParameterService --------------------------------------------------------------------
@@ -80,6 +80,10 @@ class ZenohParameterService:
         if self._config is None:
             self.fetch()
         return self._config
+
+    def expect(self, shapes: Shapes) -> None:
+        """From now on, parameters in a reply must have exactly the team's shapes."""
+        self._shapes = shapes
 
     def fetch(self) -> Snapshot:
         while True:
@@ -89,22 +93,23 @@ class ZenohParameterService:
                 continue
             ok, payload = result
             try:
-                message = decode_reply(payload, "params" if ok else "error", self.keys.run)
+                if not ok:
+                    refusal = protocol.decode_refusal(payload, self.keys.run)
+                    self.server.wait(f"ps/params refused: {refusal.code}: {refusal.detail}")
+                    continue
+                reply = protocol.decode_params_reply(payload, self.keys.run, self._shapes)
             except WireError as error:
                 self.server.wait(f"unreadable reply on ps/params: {error}")
                 continue
-            if not ok:
-                self.server.wait(f"ps/params refused: {message.get('code')}: {message.get('detail')}")
-                continue
-            if message.get("stop"):
+            self.server.answered()
+            if reply.stop:
                 self.stop.set()
                 raise StopRequested("the run is over")
-            self._config = message["config"]
-            self.version = message["version"]
-            return Snapshot(self.version, writable_params(message["params"]))
+            self._config, self.version = reply.config, reply.version
+            return Snapshot(reply.version, reply.params)
 
     def push(self, push: GradientPush) -> PushReply:
-        payload = encode_push(self.keys.run, self.incarnation, push)  # the same bytes on every retry
+        payload = protocol.encode_push(self.keys.run, self.incarnation, push)  # the same bytes on every retry
         while True:
             if self.stop.is_set():
                 return PushReply(False, self.version, stop=True)
@@ -113,22 +118,25 @@ class ZenohParameterService:
                 continue
             ok, data = result
             try:
-                message = decode_reply(data, "push_reply" if ok else "error", self.keys.run)
+                refusal = None if ok else protocol.decode_refusal(data, self.keys.run)
+                reply = protocol.decode_push_reply(data, self.keys.run, self._shapes) if ok else None
             except WireError as error:
+                # Retried with the same push id: the server's dedup makes that safe.
                 self.server.wait(f"unreadable reply on ps/update: {error}")
                 continue
-            if ok:
-                self.version = message["version"]
-                params = writable_params(message["params"]) if "params" in message else None
-                return PushReply(True, self.version, params, stop=bool(message.get("stop")))
-            return self._refused(str(message.get("code")), str(message.get("detail")))
+            self.server.answered()
+            if refusal is not None:
+                return self._refused(refusal)
+            self.version = reply.version
+            return PushReply(True, reply.version, reply.params, stop=reply.stop)
 
     def report(self, report: WorkerReport) -> None:
-        self._stats.put(encode_stats(self.keys.run, report))
+        self._stats.put(protocol.encode_stats(self.keys.run, report))
 
     # --- waiting and refusals ----------------------------------------------------------------
     def _query(self, key: str, payload: bytes | None, timeout: float) -> tuple[bool, bytes] | None:
-        """The first reply, or None after waiting a backoff step because nobody answered."""
+        """The first reply, or None after waiting a backoff step because nobody answered. A reply
+        counts as the server's answer (``ServerWait.answered``) only once it has decoded."""
         try:
             result = query(self.session, key, payload, timeout)
         except TransportError as error:
@@ -137,10 +145,10 @@ class ZenohParameterService:
         if result.timed_out:
             self.server.wait(f"no answer on {key}")
             return None
-        self.server.answered()
         return result.ok, result.payload
 
-    def _refused(self, code: str, detail: str) -> PushReply:
+    def _refused(self, refusal: protocol.Refusal) -> PushReply:
+        code, detail = refusal.code, refusal.detail
         if code == "stopping":
             self.stop.set()
             return PushReply(False, self.version, stop=True)
@@ -156,56 +164,3 @@ class ZenohParameterService:
 
     def close(self) -> None:
         self._stats.undeclare()
-
-
-# ---------------------------------------------------------------------------------------------
-# The worker's side of the wire (docs/PROTOCOL.md)
-
-
-def encode_push(run: str, incarnation: str, push: GradientPush) -> bytes:
-    flats, _ = wire.flatten_groups(push.grads)
-    return wire.encode_message("push", run, {
-        "worker": push.worker,
-        "incarnation": incarnation,
-        "push_id": push.push_id,
-        "base_version": push.base_version,
-        "want_params": push.want_params,
-        "flat_grads": {group: wire.encode_array(flat) for group, flat in flats.items()},
-    })
-
-
-def decode_reply(payload: bytes, kind: str, run: str) -> dict:
-    message = wire.decode_message(payload, kind, run, MAX_REPLY_BYTES)
-    if kind != "error" and type(message.get("version")) is not int:
-        raise WireError("malformed", "a reply lacks its int version")
-    return message
-
-
-def writable_params(obj) -> dict[str, dict[str, np.ndarray]]:
-    # Decoded arrays are read-only views of the payload; torch warns on those, so copy them.
-    return {g: {n: np.array(a) for n, a in t.items()} for g, t in wire.decode_tensor_groups(obj).items()}
-
-
-def encode_stats(run: str, report: WorkerReport) -> bytes:
-    return wire.encode_message("stats", run, {
-        "worker": report.worker,
-        "env_steps": int(report.env_steps),
-        "agent_steps": int(report.agent_steps),
-        "episodes": [plain_numbers(e) for e in report.episodes],
-        "losses": plain_numbers(report.losses),
-        "messages_attempted": int(report.messages_attempted),
-        "messages_lost": int(report.messages_lost),
-    })
-
-
-def plain_numbers(values: dict) -> dict[str, float | int | bool]:
-    """Python numbers for msgpack (environments report numpy scalars); anything else is left out."""
-    out = {}
-    for key, value in values.items():
-        if isinstance(value, (bool, np.bool_)):
-            out[str(key)] = bool(value)
-        elif isinstance(value, (int, np.integer)):
-            out[str(key)] = int(value)
-        elif isinstance(value, (float, np.floating)):
-            out[str(key)] = float(value)
-    return out

@@ -6,14 +6,14 @@ import json
 
 import click
 
-from a3c2 import wire
 from a3c2.cli.errors import UserError
 from a3c2.cli.server import checked_run_name, zenoh_options
 from a3c2.keys import RunKeys
+from a3c2.protocol.training import decode_status
 from a3c2.transport import TransportError, open_session, query
+from a3c2.wire import WireError
 
 CONNECT_TIMEOUT_S = 3.0
-MAX_STATUS_BYTES = 1 << 24
 
 
 @click.command("status")
@@ -32,11 +32,9 @@ def status(run, connect, zenoh_config, timeout, as_json):
     if not result.ok:
         raise UserError(f"no parameter server of run {run!r} answered on a3c2/{run}/ps/status within {timeout:g} s")
     try:
-        report = wire.decode_message(result.payload, "status", run, MAX_STATUS_BYTES)
-    except wire.WireError as e:
+        report = decode_status(result.payload, run)
+    except WireError as e:
         raise UserError(f"the status reply is unreadable: {e}") from None
-    for field in wire.HEADER_FIELDS:
-        report.pop(field, None)
     click.echo(json.dumps({"run": run, **report}, sort_keys=True) if as_json else describe(run, report))
 
 

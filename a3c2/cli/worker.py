@@ -19,6 +19,7 @@ from a3c2.cli.server import checked_run_name, install_stop_signals, zenoh_option
 from a3c2.config import ConfigError
 from a3c2.keys import validate_name
 from a3c2.transport import TransportError
+from envs import UnknownEnvError
 from worker.process import open_worker_session, run_worker, say_on_stderr
 from worker.zenoh_service import StopRequested
 
@@ -53,6 +54,6 @@ def worker(run, connect, zenoh_config, worker_id, envs_per_worker, seed):
     with session:
         try:
             reason = run_worker(session, run, worker_id, stop, envs_per_worker, seed)
-        except ConfigError as e:
+        except (ConfigError, UnknownEnvError) as e:
             raise UserError(f"the server's config does not fit this worker: {e}") from None
     say(f"stopped ({reason})")

@@ -30,7 +30,8 @@ from a3c2.evaluation import evaluate as _evaluate
 from a3c2.cli.local_training import prepare_run_dir, run_in_process
 from a3c2.team_builder import EnvShape
 from a3c2.team_policy import TeamPolicy
-from a3c2.trained_team import load_run, team_from_run
+from a3c2.run_dir import load_run, require_new
+from a3c2.trained_team import team_from_run
 from envs import contract, imported
 
 __all__ = ["make_config", "train", "evaluate", "load_policy", "env_path", "TeamPolicy"]
@@ -91,8 +92,7 @@ def train(cfg: Config, out=None, processes: bool = False, progress: bool = False
     if cfg.env.name.startswith(f"__main__{imported.SEPARATOR}"):
         raise ConfigError(f"{cfg.env.name}: worker processes cannot import a factory of the running script "
                           "(__main__); put it in a module and give 'package.module:factory'")
-    if out.exists() and any(out.iterdir()):
-        raise ConfigError(f"{out} already holds files; choose a new out directory")
+    require_new(out, "choose a new out directory")
     return run_processes(cfg, out, progress)
 
 

@@ -137,6 +137,10 @@ class Channel:
         others = others_index(num_agents)
         self._slots = torch.from_numpy(others)
         self._rows = torch.arange(num_agents)[:, None]
+        # The same picks as flat indices: index_select is several times faster than advanced
+        # indexing on small tensors, forward and backward.
+        self._flat_slots = self._slots.flatten()
+        self._flat_pairs = (self._rows * num_agents + self._slots).flatten()
         # Per-receiver output slot k of sender s is meant for receiver others[s, k]; this maps
         # (s, r) back to k, with the diagonal pointing at an extra zero slot.
         to_k = np.full((num_agents, num_agents), num_agents - 1, dtype=np.int64)
@@ -182,8 +186,10 @@ class Channel:
     def _slots_of_senders(self, sent: torch.Tensor, delivered: torch.Tensor, noise: torch.Tensor | None) -> torch.Tensor:
         """``receive`` for slots without jumble: each slot is one sender's message, so pick the
         slots first and never build the [..., Jr, Js, CC] grid (the same numbers, a J-th of the work)."""
-        d = delivered[..., self._rows, self._slots].unsqueeze(-1)  # [..., Jr, J-1, 1]
-        msgs = sent[..., self._slots, :]  # [..., Jr, J-1, CC]: slot k of r holds sender others[r, k]
+        j = self.num_agents
+        d = delivered.flatten(-2).index_select(-1, self._flat_pairs).view(*delivered.shape[:-2], j, j - 1, 1)
+        # [..., Jr, J-1, CC]: slot k of r holds sender others[r, k]
+        msgs = sent.index_select(-2, self._flat_slots).view(*sent.shape[:-2], j, j - 1, sent.shape[-1])
         if noise is not None:
             msgs = msgs + noise[..., self._rows, self._slots, :]
         content = msgs * d

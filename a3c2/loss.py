@@ -45,6 +45,13 @@ def policy_logits(team: Team, channel: Channel, ro: Rollout) -> torch.Tensor:
     return torch.stack(steps)
 
 
+def log_softmax(logits: torch.Tensor) -> torch.Tensor:
+    """``torch.log_softmax`` over the last dim, written out: over a handful of actions the
+    library kernel is slower than these three elementwise passes (forward and backward)."""
+    z = logits - logits.detach().amax(-1, keepdim=True)
+    return z - z.exp().sum(-1, keepdim=True).log()
+
+
 def a3c2_loss(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig) -> LossParts:
     logits = policy_logits(team, channel, ro)
     values = team.values(ro.critic_in)  # [T+1, B, J]
@@ -52,7 +59,7 @@ def a3c2_loss(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig) -> Lo
     # since its part has ended or it has no step in this rollout.
     returns = nstep_returns(ro.rewards, ro.ended, values[-1].detach(), cfg.gamma)
     advantage = returns - values[:-1]
-    log_probs = torch.log_softmax(logits, dim=-1)
+    log_probs = log_softmax(logits)
     taken = log_probs.gather(-1, ro.actions.unsqueeze(-1)).squeeze(-1)
     probs = log_probs.exp()
     entropy = -torch.where(probs > 0, probs * log_probs, torch.zeros_like(probs)).sum(-1)

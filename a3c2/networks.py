@@ -10,10 +10,27 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
-def glorot_mlp(sizes: list[int]) -> nn.Sequential:
+class MLP(nn.Sequential):
+    """Linear layers with ReLU between them, as ``nn.Sequential`` holds and names them
+    (``0.weight``, ``2.weight``, ...); ``forward`` calls the ops directly, because at these
+    sizes one module call per layer costs more than the layer's arithmetic."""
+
+    def __init__(self, *layers: nn.Module):
+        super().__init__(*layers)
+        self._linears = [m for m in layers if isinstance(m, nn.Linear)]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        *hidden, last = self._linears
+        for linear in hidden:
+            x = torch.relu(F.linear(x, linear.weight, linear.bias))
+        return F.linear(x, last.weight, last.bias)
+
+
+def glorot_mlp(sizes: list[int]) -> MLP:
     layers: list[nn.Module] = []
     for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
         linear = nn.Linear(n_in, n_out)
@@ -22,7 +39,7 @@ def glorot_mlp(sizes: list[int]) -> nn.Sequential:
         layers.append(linear)
         if i < len(sizes) - 2:
             layers.append(nn.ReLU())
-    return nn.Sequential(*layers)
+    return MLP(*layers)
 
 
 def binary_straight_through(x: torch.Tensor) -> torch.Tensor:

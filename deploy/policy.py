@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from a3c2.config import Config, ConfigError
+from a3c2 import run_dir
+from a3c2.config import Config
 from a3c2.networks import GroupNets, GroupSpec
 from a3c2.team import group_specs
 from a3c2.team_builder import EnvShape
-from a3c2.trained_team import load_run
 
 # Parameter prefixes of the networks an agent executes with (the GRU actor has three parts).
 ACTING_PREFIXES = ("actor.", "actor_body.", "actor_gru_cell.", "actor_head.", "comm.")
@@ -53,16 +53,11 @@ def acting_networks(cfg: Config, spec: GroupSpec) -> GroupNets:
 
 def load_acting_params(nets: GroupNets, group: str, params: dict) -> None:
     """Copy the group's actor and communication tensors into ``nets``; anything off is a ConfigError."""
-    tensors = params.get(group)
-    if tensors is None:
-        raise ConfigError(f"checkpoint has no parameter group {group!r}")
+    expected = {group: {n: (tuple(p.shape), "float32") for n, p in nets.named_parameters()}}
+    run_dir.check_params(params, expected, groups_must_match=False)
     with torch.no_grad():
         for name, p in nets.named_parameters():
-            got = tensors.get(name)
-            if got is None or tuple(got.shape) != tuple(p.shape):
-                have = None if got is None else tuple(got.shape)
-                raise ConfigError(f"checkpoint tensor {group}/{name} has shape {have}, the network needs {tuple(p.shape)}")
-            p.copy_(torch.from_numpy(np.array(got, np.float32)))
+            p.copy_(torch.from_numpy(np.array(params[group][name], np.float32)))
 
 
 def policy_from_params(cfg: Config, shape: EnvShape, agent: int, params: dict) -> AgentPolicy:
@@ -74,12 +69,11 @@ def policy_from_params(cfg: Config, shape: EnvShape, agent: int, params: dict) -
     return AgentPolicy(spec, nets, nets.gru_size)
 
 
-def load_agent_policy(run_dir: Path, cfg: Config, shape: EnvShape, agent: int) -> AgentPolicy:
+def load_agent_policy(path: Path, cfg: Config, shape: EnvShape, agent: int) -> AgentPolicy:
     """The agent's policy from a run directory (``cfg`` is the run's config, overrides applied).
 
     The checkpoint file is read and verified whole (its sha256 covers all of it); only the
     group's acting tensors are kept."""
-    _, params, meta = load_run(run_dir)
-    if meta.get("env") not in (None, cfg.env.name):
-        raise ConfigError(f"checkpoint was trained on {meta.get('env')!r}, config says {cfg.env.name!r}")
+    _, params, meta = run_dir.load_run(path)
+    run_dir.check_env(meta, cfg)
     return policy_from_params(cfg, shape, agent, params)

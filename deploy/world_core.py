@@ -5,9 +5,9 @@ and what each is told (its observation and the world's account of the previous s
 the environment with the actions that arrived, filling the misses with the agent's last action
 of the episode (or a fixed action), and books returns and the environment's episode metrics.
 
-Returns are booked as training books them (``envs.vector.EpisodeBook``): the sum of the
-agents' rewards per step, or the team reward once where the environment hands every agent the
-same reward. Episodes follow each other in one environment copy seeded once, the way copy b of
+Returns are booked by training's own ``envs.vector.EpisodeBook``: the sum of the agents'
+rewards per step, or the team reward once where the environment hands every agent the same
+reward. Episodes follow each other in one environment copy seeded once, the way copy b of
 ``evaluate``'s vectorized environment runs, so a greedy deployed team without faults replays
 the same episodes as ``evaluate`` on one copy with the same seed.
 """
@@ -21,7 +21,7 @@ import numpy as np
 from deploy.messages import Observation
 from deploy.team_layout import TeamLayout
 from envs import contract
-from envs.vector import hearing
+from envs.vector import EpisodeBook, hearing
 
 
 @dataclass
@@ -88,7 +88,7 @@ class WorldCore:
         self.t = 0
         self._obs: dict[str, np.ndarray] = {}
         self._prev = _Previous.silent(self.num_agents, self.restricted)
-        self._return = 0.0
+        self._book_of_episode = EpisodeBook(1, self.shared)
         self._last_action: dict[int, int] = {}
         self._missed = self._defaulted = 0
 
@@ -98,7 +98,7 @@ class WorldCore:
         self.episode += 1
         self.t = 0
         self._prev = _Previous.silent(self.num_agents, self.restricted)
-        self._return = 0.0
+        self._book_of_episode = EpisodeBook(1, self.shared)
         self._last_action = {}
         self._missed = self._defaulted = 0
 
@@ -164,15 +164,14 @@ class WorldCore:
         return hearing(self.env, self._index, self.team.graph_roles)
 
     def _book(self, rewards: dict) -> None:
-        # As EpisodeBook: absent agents count as 0, a shared team reward counts once.
-        r = np.zeros(self.num_agents, np.float64)
+        r = np.zeros((1, self.num_agents), np.float64)  # an absent agent's reward is 0
         for a, value in rewards.items():
-            r[self.team.agents.index(a)] = value
-        self._return += float(r.max() if self.shared else r.sum())
+            r[0, self.team.agents.index(a)] = value
+        self._book_of_episode.add(r)
 
     def _close_episode(self, infos: dict) -> EpisodeEnd:
-        metrics = contract.episode_metrics(self.env, infos)
-        record = {"return": self._return, "length": self.t, **metrics}
+        record = self._book_of_episode.close(0, contract.episode_metrics(self.env, infos))
+        del record["env"]  # one environment: the copy index evaluate's records carry means nothing here
         return EpisodeEnd(record, self._missed, self._defaulted)
 
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from a3c2.checkpoint import load_checkpoint, save_checkpoint
-from a3c2.trained_team import CHECKPOINT_DIR
+from a3c2 import run_dir as run_files
+from a3c2.checkpoint import load_checkpoint
 from parameter_server.core import ParameterServerCore
 
 
@@ -18,15 +18,14 @@ def write_checkpoint(run_dir: Path, core: ParameterServerCore, counters: dict) -
         "updates_applied": core.updates_applied,
         "counters": counters,
     }
-    save_checkpoint(Path(run_dir) / CHECKPOINT_DIR, core.state_tensors(), meta)
+    run_files.write_checkpoint(run_dir, core.state_tensors(), meta)
 
 
 def restore_checkpoint(run_dir: Path, core: ParameterServerCore) -> dict:
     """Load parameters, Adam state, version, push numbering and refusal counts into ``core``;
     returns the meta (its ``counters`` hold the run's env steps and episodes)."""
-    tensors, meta = load_checkpoint(Path(run_dir) / CHECKPOINT_DIR)
-    if meta.get("env") != core.cfg.env.name:
-        raise ValueError(f"checkpoint was trained on {meta.get('env')!r}, not {core.cfg.env.name!r}")
+    tensors, meta = load_checkpoint(Path(run_dir) / run_files.CHECKPOINT_DIR)
+    run_files.check_env(meta, core.cfg)
     core.load_state_tensors(tensors, int(meta["version"]), int(meta["updates_applied"]))
     core.restore_bookkeeping(meta.get("counters", {}))
     return meta

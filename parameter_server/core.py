@@ -14,6 +14,7 @@ from collections import Counter
 import numpy as np
 import torch
 
+from a3c2 import run_dir
 from a3c2.config import Config
 from a3c2.service import Arrays, GradientPush, PushReply, Snapshot
 from a3c2.team_builder import EnvShape, build_team
@@ -135,13 +136,12 @@ class ParameterServerCore:
             return out
 
     def load_state_tensors(self, tensors: dict[str, np.ndarray], version: int, updates: int) -> None:
+        run_dir.check_params(run_dir.params_from_tensors(tensors), self.expected)
         with self._lock:
             with torch.no_grad():
                 for g, named in self._params.items():
                     for n, p in named.items():
                         key = f"params/{g}/{n}"
-                        if key not in tensors or tuple(tensors[key].shape) != tuple(p.shape):
-                            raise ValueError(f"checkpoint has no tensor {key} of shape {tuple(p.shape)}")
                         p.copy_(torch.from_numpy(np.array(tensors[key], np.float32)))
                         if f"adam/{g}/{n}/exp_avg" in tensors:
                             self.optimizer.state[p] = {

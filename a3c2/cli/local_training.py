@@ -14,11 +14,11 @@ from pathlib import Path
 
 import torch
 
-from a3c2.config import Config, ConfigError
+from a3c2 import run_dir
+from a3c2.config import Config
 from a3c2.run_log import RunLog
 from a3c2.seeding import stream_seed
 from a3c2.team_builder import EnvShape
-from a3c2.trained_team import CONFIG_FILE
 from parameter_server.checkpointing import write_checkpoint
 from parameter_server.core import ParameterServerCore
 from parameter_server.local_service import InProcessService
@@ -28,10 +28,8 @@ WORKER_JOIN_TIMEOUT_S = 30.0  # a rollout plus a push take milliseconds; this is
 
 
 def prepare_run_dir(out: Path, cfg: Config) -> None:
-    if out.exists() and any(out.iterdir()):
-        raise ConfigError(f"{out} already holds files; choose a new --out directory")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / CONFIG_FILE).write_text(cfg.to_json())
+    run_dir.require_new(out)
+    run_dir.write_config(out, cfg)
 
 
 def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line=None) -> dict:

@@ -249,6 +249,7 @@ DRAWERS = {
     "mpe-speaker-listener": Drawer(draw_mpe_speaker_listener),
     "mpe-reference": Drawer(draw_mpe_reference),
     "mpe-tag": Drawer(draw_mpe_tag),
+    "mpe-tag-duel": Drawer(draw_mpe_tag),  # the same world; the gold prey is a team member here
 }
 
 

@@ -9,9 +9,10 @@ docs/ENVIRONMENTS.md), computed as mpe2 computes them (envs/mpe_native_core.py):
 | reset | per copy, mpe2's draws: each agent's position U(-1, 1)^2, then each obstacle's U(-0.9, 0.9)^2 |
 | prey | before each step, ``EvadeNearestPredator.batch`` decides for every copy at once from the
   prey's float32 observation (the decisions of the scalar policy the mpe2 backend calls) |
-Not native (``backend='mpe2'``, or the default's fallback): a ``prey_policy`` other than an
-``EvadeNearestPredator`` (any callable, e.g. a checkpoint policy, is called one copy at a time
-there), partial observability, curriculum, render_mode.
+| learned prey | ``prey_policy = "DIR"``: a frozen actor (``envs/frozen_actor.py``; ``a3c2 freeze`` writes
+  one from an mpe-tag-duel run's prey), also native |
+Not native (``backend='mpe2'``, or the default's fallback): a ``prey_policy`` callable without a
+``batch`` method (called one copy at a time there), partial observability, curriculum, render_mode.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 
 from envs.core import StepResult, UnsupportedArguments
 from envs.mpe_native_core import NUM_MOVES, Body, MPECore, refuse_unported
-from envs.mpe_tag_prey import EvadeNearestPredator
+from envs.mpe_tag_prey import EvadeNearestPredator, prey_from
 
 PREDATOR = Body(size=0.075, movable=True, collide=True, accel=3.0, max_speed=1.0)
 PREY = Body(size=0.05, movable=True, collide=True, accel=4.0, max_speed=1.3)
@@ -43,12 +44,12 @@ class TagCore(MPECore):
             raise ValueError(f"{self.name}: the predators hunt exactly one prey (num_good=1)")
         if num_adversaries < 1 or num_obstacles < 0:
             raise ValueError(f"{self.name}: needs num_adversaries >= 1 and num_obstacles >= 0")
-        if prey_policy is None:
-            prey_policy = EvadeNearestPredator(num_obstacles, num_adversaries)
-        if (type(prey_policy) is not EvadeNearestPredator or prey_policy.first != 4 + 2 * num_obstacles
-                or prey_policy.slots != num_adversaries):
-            raise UnsupportedArguments(f"{self.name}: the native backend drives the prey with EvadeNearestPredator "
-                                       f"only; backend='mpe2' calls any prey_policy")
+        prey_policy = prey_from(prey_policy, num_obstacles, num_adversaries)
+        if not hasattr(prey_policy, "batch") or (type(prey_policy) is EvadeNearestPredator and (
+                prey_policy.first != 4 + 2 * num_obstacles or prey_policy.slots != num_adversaries)):
+            raise UnsupportedArguments(f"{self.name}: the native backend drives the prey with a policy that "
+                                       f"decides for all copies at once (EvadeNearestPredator for this world, a "
+                                       f"frozen actor); backend='mpe2' calls any prey_policy")
         super().__init__(num_envs)
         self.prey_policy = prey_policy
         k, lms = num_adversaries, num_obstacles
@@ -120,3 +121,4 @@ class TagCore(MPECore):
 
     def episodes_metrics(self, idx):
         return [{"touches": n} for n in self._touches[idx].tolist()]
+

@@ -2,8 +2,8 @@
 
 The prey (mpe2's ``agent_0``, faster than the predators) is hidden inside the adapter: it is
 not in ``possible_agents`` and is driven by ``prey_policy(prey_observation) -> action``, by
-default the scripted ``EvadeNearestPredator`` (envs/mpe_tag_prey.py). A checkpoint policy can be
-plugged in the same way.
+default the scripted ``EvadeNearestPredator`` (envs/mpe_tag_prey.py); a directory's path is a
+frozen learned prey (envs/frozen_actor.py, written by ``a3c2 freeze``).
 
 | agents | ``adversary_0`` .. ``adversary_{K-1}`` (default K=3), role ``adversary`` |
 | actions | Discrete(5), mpe2's: 0 no-op, 1 -x, 2 +x, 3 -y, 4 +y (no built-in comm in tag) |
@@ -30,14 +30,14 @@ import numpy as np
 from mpe2.simple_tag.simple_tag import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter
-from envs.mpe_tag_prey import MOVE_DIRECTIONS, EvadeNearestPredator  # noqa: F401 (re-exported)
+from envs.mpe_tag_prey import MOVE_DIRECTIONS, EvadeNearestPredator, prey_from  # noqa: F401 (re-exported)
 
 PREY = "agent_0"
 
 
 class TagEnv(MPEAdapter):
     def __init__(self, num_adversaries: int = 3, num_obstacles: int = 2, max_cycles: int = 25,
-                 continuous_actions: bool = False, prey_policy: Callable[[np.ndarray], int] | None = None,
+                 continuous_actions: bool = False, prey_policy: Callable[[np.ndarray], int] | str | None = None,
                  **scenario_kwargs):
         if continuous_actions:
             raise ValueError("mpe-tag: only discrete actions are supported (continuous_actions=False)")
@@ -46,10 +46,8 @@ class TagEnv(MPEAdapter):
         scenario_kwargs.pop("num_good", None)
         raw = mpe2_raw_env(num_good=1, num_adversaries=num_adversaries, num_obstacles=num_obstacles,
                                     max_cycles=max_cycles, continuous_actions=False, **scenario_kwargs)
-        if prey_policy is None:
-            prey_policy = EvadeNearestPredator(
-                scenario_kwargs.get("num_landmark_neighbors") or num_obstacles,
-                scenario_kwargs.get("num_agent_neighbors") or num_adversaries)
+        prey_policy = prey_from(prey_policy, scenario_kwargs.get("num_landmark_neighbors") or num_obstacles,
+                                scenario_kwargs.get("num_agent_neighbors") or num_adversaries)
         self.prey_policy = prey_policy
         super().__init__(raw, name="mpe-tag", roles=("adversary",) * num_adversaries, shared_reward=True,
                          hidden={PREY: prey_policy})

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs.frozen_actor import FrozenActor
+
 # mpe2's discrete moves: action k pushes along MOVE_DIRECTIONS[k - 1].
 MOVE_DIRECTIONS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
 
@@ -75,3 +77,12 @@ class EvadeNearestPredator:
         w0, w1 = wish
         move = np.argmax(np.stack([-w0, w0, -w1, w1]), axis=0) + 1
         return np.where(wish.any(axis=0), move, 0).astype(np.int64)
+
+
+def prey_from(prey_policy, num_obstacle_slots: int, num_predator_slots: int):
+    """The prey's policy: the scripted one by default, a frozen learned actor for a directory's path."""
+    if prey_policy is None:
+        return EvadeNearestPredator(num_obstacle_slots, num_predator_slots)
+    if isinstance(prey_policy, str):
+        return FrozenActor(prey_policy)
+    return prey_policy

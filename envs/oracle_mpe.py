@@ -8,6 +8,8 @@ push is played out from the agent's position and velocity, and the first move of
 whose positions stay closest to the target is taken; it speeds up while far and brakes in time
 (a proportional-derivative rule, found by search), so an agent arrives without overshooting.
 mpe-tag's predators instead try every joint move on copies of the whole world (prey included).
+mpe-tag-duel has no oracle of both sides at once; its scripted reference is both sides scripted:
+predators steering at the prey, the prey evading as mpe-tag's scripted one.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 
 from envs.mpe_native_core import DAMPING, DT, NUM_MOVES
 from envs.mpe_native_spread import AGENT_SIZE
+from envs.mpe_tag_prey import EvadeNearestPredator
 from envs.oracle_poc import best_assignment, joint_moves as _joint_moves
 
 SPREAD_GAP = 0.02  # margin kept between two agents' targets beyond their contact distance
@@ -179,3 +182,14 @@ def tag_oracle(core, lookahead: int = TAG_LOOKAHEAD) -> np.ndarray:
     gap = trial.distance(trial.pos[k][None], trial.pos[:k]).sum(axis=0)
     score -= TAG_CLOSING * gap
     return moves[score.reshape(b, m).argmax(axis=1)]
+
+
+def tag_duel_scripted(core) -> np.ndarray:
+    """mpe-tag-duel with both sides scripted: each predator steers where the prey is (``_greedy``),
+    the prey is mpe-tag's ``EvadeNearestPredator`` on its own observation."""
+    k = core.K
+    prey = np.repeat(core.pos[k][None], k, axis=0)
+    moves = np.empty((k + 1, core.num_envs), np.int64)
+    moves[:k] = _greedy(core, np.arange(k), prey)
+    moves[k] = EvadeNearestPredator(core.L, k).batch(core._prey_obs_t().astype(np.float32).T)
+    return _actions(core, moves)

@@ -8,7 +8,7 @@ decides for every copy at once. The POC ones are in ``envs/oracle_poc.py``, the 
 
 from __future__ import annotations
 
-from envs.oracle_mpe import reference_oracle, speaker_listener_oracle, spread_oracle, tag_oracle
+from envs.oracle_mpe import reference_oracle, speaker_listener_oracle, spread_oracle, tag_duel_scripted, tag_oracle
 from envs.oracle_poc import hidden_reward_oracle, navigation_oracle, pursuit_oracle, traffic_oracle
 from envs.registry import UnknownEnvError, entry
 
@@ -21,6 +21,7 @@ ORACLES = {
     "mpe-speaker-listener": speaker_listener_oracle,
     "mpe-reference": reference_oracle,
     "mpe-tag": tag_oracle,
+    "mpe-tag-duel": tag_duel_scripted,  # both sides scripted: a reference, not an oracle of either
 }
 
 

@@ -71,6 +71,8 @@ ENTRIES = {
                  core="ReferenceCore", mpe2="envs.mpe_reference:ReferenceEnv"),
         EnvEntry("mpe-tag", "MPE Tag: 3 predators against a fixed-policy prey (simple_tag)", "envs.mpe_native_tag",
                  core="TagCore", mpe2="envs.mpe_tag:TagEnv"),
+        EnvEntry("mpe-tag-duel", "MPE Tag for self-play: the prey is a trained agent too (simple_tag)",
+                 "envs.mpe_native_tag_duel", core="TagDuelCore"),
     ]
 }
 

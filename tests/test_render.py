@@ -28,6 +28,7 @@ SHORT = {
     "mpe-speaker-listener": {"max_cycles": 6},
     "mpe-reference": {"max_cycles": 6},
     "mpe-tag": {"max_cycles": 6},
+    "mpe-tag-duel": {"max_cycles": 6},
 }
 
 

@@ -67,6 +67,7 @@ def _register() -> None:
     from a3c2.cli.bounds import bounds_command
     from a3c2.cli.deploy import deploy
     from a3c2.cli.evaluate import evaluate_command
+    from a3c2.cli.freeze import freeze_command
     from a3c2.cli.plot import plot_command
     from a3c2.cli.presets import presets_command
     from a3c2.cli.render import render_command
@@ -79,6 +80,7 @@ def _register() -> None:
     main.add_command(evaluate_command)
     main.add_command(bounds_command)
     main.add_command(plot_command)
+    main.add_command(freeze_command)
     main.add_command(presets_command)
     main.add_command(render_command)
     main.add_command(deploy)

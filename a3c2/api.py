@@ -24,8 +24,7 @@ from pathlib import Path
 import numpy as np
 
 import envs
-from a3c2.config import (ChannelConfig, Config, ConfigError, ModelConfig, TrainConfig, channel_overrides,
-                         config_from_preset, set_field)
+from a3c2.config import Config, ConfigError, channel_overrides, config_from_preset, section_of, set_field
 from a3c2.evaluation import evaluate as _evaluate
 from a3c2.cli.local_training import prepare_run_dir, run_in_process
 from a3c2.team_builder import EnvShape
@@ -35,11 +34,6 @@ from a3c2.trained_team import team_from_run
 from envs import contract, imported
 
 __all__ = ["make_config", "train", "evaluate", "load_policy", "env_path", "TeamPolicy"]
-
-# Every config field by its own name (no name repeats across sections): comm_channels, lr, p_loss, ...
-_FIELDS = {f: f"{section}.{f}" for section, cls in (("model", ModelConfig), ("channel", ChannelConfig),
-                                                   ("train", TrainConfig)) for f in cls.__dataclass_fields__}
-
 
 def env_path(env) -> str:
     """``"package.module:factory"`` for a factory given as a callable (or the path itself)."""
@@ -64,10 +58,8 @@ def make_config(env=None, preset: str | None = None, env_kwargs: dict | None = N
     checked once; a bad one is an ``envs.EnvSpecError``, a bad value a ``ConfigError``."""
     cfg = config_from_preset(preset, paper=paper, env=None if env is None else env_path(env))
     cfg.env.kwargs.update(env_kwargs or {})
-    for name, value in fields.items():
-        if name not in _FIELDS:
-            raise ConfigError(f"unknown config field {name!r}; fields are {', '.join(sorted(_FIELDS))}")
-        set_field(cfg, _FIELDS[name], value)
+    for name, value in fields.items():  # every config field by its own name: comm_channels, lr, ...
+        set_field(cfg, f"{section_of(name)}.{name}", value)
     cfg.check()
     EnvShape.probe(cfg)
     return cfg

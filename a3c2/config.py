@@ -2,19 +2,33 @@
 
 Presets (``presets.toml``, one per row of the paper's Table 1) fill it; any flag overrides a
 preset value. ``Config.check()`` is the single place where a bad value becomes a ``ConfigError``.
+This file is also the source of the command line (``a3c2.cli.options``): every field of
+``SECTIONS`` and of ``DeployConfig`` is a flag named after it (or as its ``flag()`` says), with
+the docstring under it as its help and the choices of its ``Literal`` type.
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import functools
+import inspect
 import json
 import tomllib
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 
 class ConfigError(ValueError):
     """A configuration value a user set is invalid (shown as one line, exit code 2)."""
+
+
+def flag(name: str | None, default, milliseconds: bool = False):
+    """A field whose command-line flag is not ``--field-name`` (a boolean's ``--on/--off`` pair),
+    or None for a field that is no flag; ``milliseconds``: the flag takes them, the field holds seconds."""
+    return field(default=default, metadata={"flag": name, "milliseconds": milliseconds})
 
 
 @dataclass
@@ -32,11 +46,11 @@ class ModelConfig:
     """layer-size modifier x: actor/critic hidden 20x and 10x units, communication hidden 10x"""
     comm_channels: int = 20
     """CC, the length of a message; 0 is independent A3C (no communication)"""
-    message: str = "tanh"
+    message: Literal["tanh", "binary"] = "tanh"
     """message activation: tanh (continuous in [-1, 1]) or binary (sign, straight-through gradient)"""
-    sharing: str = "role"
+    sharing: Literal["role", "agent"] = "role"
     """parameter groups: role (agents of one role share networks) or agent (one group per agent)"""
-    centralized_critic: bool = False
+    centralized_critic: bool = flag("--centralized-critic/--local-critic", False)
     """train the critic on the global state V(state) instead of V(o) (beyond the paper)"""
     actor_gru: bool = False
     """a GRU layer in the actor, carried across steps of an episode (beyond the paper)"""
@@ -44,11 +58,11 @@ class ModelConfig:
 
 @dataclass
 class ChannelConfig:
-    topology: str = "broadcast"
+    topology: Literal["broadcast", "local", "unicast"] = "broadcast"
     """who hears whom: broadcast (all), local (the environment's graph), unicast (agent i -> i+1)"""
-    per_receiver: bool = False
+    per_receiver: bool = flag("--per-receiver/--one-message", False)
     """each sender emits a distinct message for every receiver (instead of one message to all)"""
-    receive: str = "slots"
+    receive: Literal["slots", "roles", "sum", "mean"] = "slots"
     """receiver input: slots (one per possible sender), roles (one per neighbour role the
     environment's graph names, e.g. traffic's car before, car after and crossing car), sum or mean
     of what was received"""
@@ -56,15 +70,15 @@ class ChannelConfig:
     """probability that a message is dropped (the receiver gets rc_initial)"""
     noise: float = 0.0
     """standard deviation of Gaussian noise added to delivered message content"""
-    noise_mode: str = "sender"
+    noise_mode: Literal["sender", "independent"] = "sender"
     """sender (the paper's): one N(0, sigma) draw per sender and step, added to all its channels
     and heard alike by every receiver; independent: a draw per receiver, sender and channel"""
     p_jumble: float = 0.0
     """probability that a delivered message is replaced by the sum of the receiver's messages
     (per slot or per receiver: ``jumble_mode``)"""
-    jumble: str = "sum"
+    jumble: Literal["sum", "mean"] = "sum"
     """what a jumbled slot gets: the sum or mean of the receiver's delivered messages"""
-    jumble_mode: str = "slot"
+    jumble_mode: Literal["slot", "receiver"] = "slot"
     """slot (the paper's): a coin per delivered slot; receiver: one coin per receiver for all its slots"""
     rc_initial: float = 0.0
     """value of every entry of a message that was not received"""
@@ -106,6 +120,11 @@ class TrainConfig:
     compete with the rollout for the interpreter lock"""
 
 
+# The sections whose fields are the training flags and the keys of a preset row. No field name
+# repeats across them, so a field's name alone says where it goes.
+SECTIONS = {"model": ModelConfig, "channel": ChannelConfig, "train": TrainConfig}
+
+
 @dataclass
 class Config:
     preset: str = "hidden-reward"
@@ -116,13 +135,11 @@ class Config:
 
     def check(self) -> "Config":
         m, c, t = self.model, self.channel, self.train
-        _one_of("message", m.message, ("tanh", "binary"))
-        _one_of("sharing", m.sharing, ("role", "agent"))
-        _one_of("topology", c.topology, ("broadcast", "local", "unicast"))
-        _one_of("receive", c.receive, ("slots", "roles", "sum", "mean"))
-        _one_of("jumble", c.jumble, ("sum", "mean"))
-        _one_of("noise_mode", c.noise_mode, ("sender", "independent"))
-        _one_of("jumble_mode", c.jumble_mode, ("slot", "receiver"))
+        for section, cls in SECTIONS.items():
+            for name, allowed in choices(cls).items():
+                value = getattr(getattr(self, section), name)
+                if value not in allowed:
+                    raise ConfigError(f"{name} must be one of {', '.join(allowed)}; got {value!r}")
         if m.comm_channels < 0:
             raise ConfigError(f"--comm-channels must be >= 0, got {m.comm_channels}")
         if m.size_x < 1:
@@ -166,9 +183,145 @@ class Config:
             raise ConfigError(f"not a valid a3c2 config: {e}") from None
 
 
-def _one_of(name: str, value, allowed) -> None:
-    if value not in allowed:
-        raise ConfigError(f"{name} must be one of {', '.join(allowed)}; got {value!r}")
+@dataclass
+class DeployConfig:
+    """A trained team run as Zenoh nodes, one per agent (``a3c2 deploy``). Times are in seconds;
+    the flags of the two per-step waits take milliseconds."""
+
+    episodes: int = 100
+    """episodes to run"""
+    seed: int = 12345
+    """environment seed; agent j uses seed + 1000 (j + 1)"""
+    sample: bool = flag("--sample/--greedy", False)
+    """sample actions instead of taking the most likely"""
+    step_deadline_s: float = flag("--step-deadline", 0.2, milliseconds=True)
+    """how long the world waits for the actions of a step"""
+    miss_action: str = "last"
+    """action for an agent whose action is missing: 'last' (its last one this episode, else 0) or an
+    action index"""
+    msg_wait_s: float = flag("--msg-wait", 0.02, milliseconds=True)
+    """how long an agent waits for a teammate's late message"""
+    start_timeout_s: float = flag("--start-timeout", 600.0)
+    """seconds to wait for the other nodes: the world for its agents (then it starts with those that
+    came), an agent for the world"""
+    world_grace_s: float = flag("--world-grace", 60.0)
+    """seconds an agent waits for a world node that went away to come back before leaving (a network
+    partition longer than Zenoh's 10 s lease looks the same as a world that ended)"""
+    settle_s: float = flag("--settle", 1.0)
+    """seconds between the last node coming up and the first step (links between agents)"""
+
+    def check(self) -> "DeployConfig":
+        if self.episodes < 1:
+            raise ConfigError("--episodes must be >= 1")
+        if not self.step_deadline_s > 0:
+            raise ConfigError("--step-deadline must be > 0 milliseconds")
+        if self.miss_action != "last" and not str(self.miss_action).isdigit():
+            raise ConfigError(f"--miss-action must be 'last' or an action index, got {self.miss_action!r}")
+        if self.world_grace_s < 0:
+            raise ConfigError(f"--world-grace must be >= 0 seconds, got {self.world_grace_s:g}")
+        return self
+
+    @property
+    def miss(self) -> str | int:
+        """The miss action as the world core takes it: "last" or an action index."""
+        return "last" if self.miss_action == "last" else int(self.miss_action)
+
+
+@functools.cache
+def choices(cls) -> dict[str, tuple]:
+    """The fields of the dataclass ``cls`` typed ``Literal[...]``, each with the values it allows."""
+    hints = typing.get_type_hints(cls)
+    return {name: typing.get_args(h) for name, h in hints.items() if typing.get_origin(h) is Literal}
+
+
+@functools.cache
+def field_docs(cls) -> dict[str, str]:
+    """The docstring under each field of the dataclass ``cls``, on one line (the help of its flag)."""
+    body = ast.parse(inspect.getsource(cls)).body[0].body
+    return {node.target.id: " ".join(doc.value.value.split()) for node, doc in zip(body, body[1:])
+            if isinstance(node, ast.AnnAssign) and isinstance(doc, ast.Expr)
+            and isinstance(doc.value, ast.Constant) and isinstance(doc.value.value, str)}
+
+
+def check_types(obj, where: str = "") -> None:
+    """Each field of the dataclass ``obj`` holds its declared type (a Literal's value is a str, whose
+    choices ``check()`` names). For the values of a file, which no flag's type has parsed."""
+    for name, hint in typing.get_type_hints(type(obj)).items():
+        want, value = str if typing.get_origin(hint) is Literal else hint, getattr(obj, name)
+        if not _of_type(value, want):
+            raise ConfigError(f"{where}{name} must be {want.__name__}, got {value!r}")
+
+
+def _of_type(value, want: type) -> bool:
+    """An int passes for a float, and a whole float for an int (2e6, as code or TOML may write it)."""
+    if isinstance(value, bool) or want is bool:
+        return isinstance(value, bool) and want is bool
+    if want in (int, float) and isinstance(value, (int, float)):
+        return want is float or float(value).is_integer()
+    return isinstance(value, want)
+
+
+def config_from_file(path: Path) -> Config:
+    """The config in ``path``, not yet checked: a run's config.json (``Config.to_json``), or a TOML
+    file holding one table in the form of a presets.toml row (bare keys: the table named after the
+    file). Its values are of the declared types; an error names the file."""
+    return deployment_from_file(path)[0]
+
+
+def deployment_json(cfg: Config, deploy: DeployConfig) -> str:
+    """A deployed run as one file: the run's config with its deploy options as the ``deploy`` table."""
+    return json.dumps({**cfg.to_dict(), "deploy": dataclasses.asdict(deploy)}, indent=2, sort_keys=True)
+
+
+def deployment_from_file(path: Path) -> tuple[Config, DeployConfig]:
+    """The config of ``config_from_file`` and the file's deploy options (``deployment_json``'s
+    ``deploy`` table; none: the defaults)."""
+    data, is_json = _document(path)
+    try:
+        deploy = _deploy_table(data.pop("deploy", {}))
+        cfg = Config.from_dict(data) if is_json else config_from_row(*_named_row(path, data))
+        for section in SECTIONS:
+            check_types(getattr(cfg, section), f"{section}.")
+        return cfg, deploy
+    except ConfigError as e:
+        raise ConfigError(f"--config {path}: {e}") from None
+
+
+def _document(path: Path) -> tuple[dict, bool]:
+    """The parsed file and whether it is JSON: by its suffix or its first character (no TOML
+    document starts with "{")."""
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"--config {path}: {getattr(e, 'strerror', None) or e}") from None
+    if path.suffix == ".json" or text.lstrip().startswith("{"):
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ConfigError(f"--config {path} is not a run's config.json: {e}") from None
+        return (data, True) if isinstance(data, dict) else ({}, True)
+    try:
+        return tomllib.loads(text), False
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"--config {path} is neither a run's config.json nor a TOML preset row: {e}") from None
+
+
+def _deploy_table(table) -> DeployConfig:
+    try:
+        deploy = DeployConfig(**table)
+    except TypeError as e:
+        raise ConfigError(f"not a deployed run's deploy table: {e}") from None
+    check_types(deploy, "deploy.")
+    return deploy
+
+
+def _named_row(path: Path, data: dict) -> tuple[str, dict]:
+    """A TOML file's one table ``[name]``, or its bare keys as the table named after the file."""
+    only = next(iter(data.values())) if len(data) == 1 else None
+    name, row = next(iter(data.items())) if isinstance(only, dict) else (path.stem, data)
+    if "env" not in row:
+        raise ConfigError(f"table {name!r} names no env (a registry name or package.module:factory)")
+    return name, row
 
 
 def load_presets() -> dict[str, dict]:
@@ -186,15 +339,6 @@ def preset_names() -> list[str]:
     return [name for name, row in load_presets().items() if "env" in row]
 
 
-# Keys of a preset row and where they go in the tree.
-_PRESET_FIELDS = {
-    "gamma": ("train", "gamma"), "lr": ("train", "lr"), "workers": ("train", "workers"),
-    "comm_channels": ("model", "comm_channels"), "size_x": ("model", "size_x"),
-    "topology": ("channel", "topology"), "receive": ("channel", "receive"),
-    "t_max": ("train", "t_max"), "envs_per_worker": ("train", "envs_per_worker"),
-    "max_steps": ("train", "max_steps"), "max_time": ("train", "max_time"),
-    "entropy_beta": ("train", "entropy_beta"),
-}
 # Keys that describe a preset and configure nothing: Table 1's team size (the environment's own
 # size decides), the paper's values (applied only with ``paper=True``) and the measured result.
 _PRESET_NOTES = ("agents", "paper", "expected")
@@ -220,7 +364,15 @@ def config_from_preset(name: str | None, overrides: dict | None = None, paper: b
     if name is None and env is None:
         raise ConfigError("give --preset NAME (`a3c2 presets`) or --env package.module:factory (or both)")
     name = GENERIC_PRESET if name is None else name
-    row = preset_row(name)
+    cfg = config_from_row(name, preset_row(name), paper, env)
+    for dotted, value in (overrides or {}).items():
+        set_field(cfg, dotted, value)
+    return cfg
+
+
+def config_from_row(name: str, row: dict, paper: bool = False, env: str | None = None) -> Config:
+    """The config of a row in presets.toml's form (``config_from_preset`` has the arguments)."""
+    row = dict(row)
     own_env, own_kwargs = row.pop("env", None), dict(row.pop("env_kwargs", {}))
     if env is None and own_env is None:
         raise ConfigError(f"preset {name!r} names no environment; give --env package.module:factory")
@@ -228,13 +380,18 @@ def config_from_preset(name: str | None, overrides: dict | None = None, paper: b
     if paper:
         row.update(row.get("paper", {}))
     for key, value in row.items():
-        if key in _PRESET_NOTES:
-            continue
-        section, attr = _PRESET_FIELDS[key]
-        setattr(getattr(cfg, section), attr, value)
-    for dotted, value in (overrides or {}).items():
-        set_field(cfg, dotted, value)
+        if key not in _PRESET_NOTES:
+            set_field(cfg, f"{section_of(key)}.{key}", value)
     return cfg
+
+
+def section_of(name: str) -> str:
+    """The section of ``SECTIONS`` that holds the field ``name``."""
+    for section, cls in SECTIONS.items():
+        if name in cls.__dataclass_fields__:
+            return section
+    names = sorted(f for cls in SECTIONS.values() for f in cls.__dataclass_fields__)
+    raise ConfigError(f"unknown config field {name!r}; fields are {', '.join(names)}")
 
 
 def set_field(cfg: Config, dotted: str, value) -> None:
@@ -246,11 +403,8 @@ def set_field(cfg: Config, dotted: str, value) -> None:
 
 
 def channel_overrides(cfg: Config, p_loss, noise, p_jumble) -> Config:
-    """Apply evaluation-time channel overrides to a loaded config."""
-    if p_loss is not None:
-        cfg.channel.p_loss = p_loss
-    if noise is not None:
-        cfg.channel.noise = noise
-    if p_jumble is not None:
-        cfg.channel.p_jumble = p_jumble
+    """Apply evaluation-time channel overrides (None: keep the run's) to a loaded config."""
+    for name, value in (("p_loss", p_loss), ("noise", noise), ("p_jumble", p_jumble)):
+        if value is not None:
+            setattr(cfg.channel, name, value)
     return cfg.check()

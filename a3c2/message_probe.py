@@ -25,7 +25,8 @@ import envs
 from a3c2.config import Config, ConfigError
 from a3c2.rollout import RolloutCollector
 from a3c2.team import Team
-from a3c2.trained_team import load_run, team_from_run
+from a3c2.run_dir import load_run
+from a3c2.trained_team import team_from_run
 
 GROUPS = ("turn", "straight", "turn_crossing", "straight_crossing")
 

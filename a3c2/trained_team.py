@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from a3c2 import run_dir
 from a3c2.config import Config
-from a3c2.run_dir import CHECKPOINT_DIR, CONFIG_FILE, load_run  # noqa: F401  (callers not yet moved)
 from a3c2.team import Team
 from a3c2.team_builder import EnvShape, build_team
 

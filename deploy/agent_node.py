@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import zenoh
 
+from a3c2.config import DeployConfig
 from a3c2.keys import RunKeys
 from a3c2.transport import open_session
 from a3c2.wire import WireError
@@ -46,9 +47,9 @@ class AgentNodeOptions:
     listen: list[str] = field(default_factory=list)
     config_file: str | None = None
     mode: str | None = None
-    msg_wait_s: float = 0.02
-    start_timeout_s: float = 60.0
-    world_grace_s: float = 0.0  # how long a world whose token went may take to come back
+    msg_wait_s: float = DeployConfig.msg_wait_s
+    start_timeout_s: float = DeployConfig.start_timeout_s
+    world_grace_s: float = DeployConfig.world_grace_s  # how long a world whose token went may take to come back
 
 
 class AgentNode:

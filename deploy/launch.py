@@ -21,7 +21,7 @@ import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
-from a3c2.config import Config
+from a3c2.config import Config, DeployConfig, deployment_json
 from a3c2.transport import free_tcp_port, loopback_endpoint
 from deploy.summary import summarize
 from deploy.team_layout import layout_of, make_env
@@ -36,14 +36,11 @@ class LaunchError(Exception):
 
 
 @dataclass
-class LaunchOptions:
-    episodes: int = 100
-    seed: int = 12345
-    greedy: bool = True
-    step_deadline_s: float = 0.2
-    msg_wait_s: float = 0.02
-    miss_action: str = "last"
-    start_timeout_s: float = 120.0
+class LaunchOptions(DeployConfig):
+    """The deploy options of a team on one machine, where the world is this process (when its token
+    goes, it has ended: no grace) and links on loopback form fast."""
+
+    world_grace_s: float = 0.0
     settle_s: float = 0.5
 
 
@@ -61,13 +58,17 @@ class Deployment:
         self.endpoint = loopback_endpoint(free_tcp_port())
         env = make_env(cfg)
         self.team = layout_of(env, cfg)
-        self.core = WorldCore(env, self.team, options.seed, options.miss_action)
+        self.core = WorldCore(env, self.team, options.seed, options.miss)
         self.world = WorldNode(self.core, WorldNodeOptions(
             run=self.run_name, listen=[self.endpoint], step_deadline_s=options.step_deadline_s,
             settle_s=options.settle_s))
         self.procs: dict[str, subprocess.Popen] = {}
         self._replaced: list[subprocess.Popen] = []
-        self._logs = Path(tempfile.mkdtemp(prefix="a3c2-deploy-"))
+        # Agent logs, and the one file that gives every agent this config and these options: flags
+        # spelled again from them would drop, without a word, what no flag carries or is renamed.
+        self._files = Path(tempfile.mkdtemp(prefix="a3c2-deploy-"))
+        self.agent_config = self._files / "agents.json"
+        self.agent_config.write_text(deployment_json(cfg, options))
         self._stopped = False
 
     @property
@@ -95,7 +96,8 @@ class Deployment:
     def run(self, on_step=None) -> dict:
         record = self.world.run(self.opts.episodes, on_step)
         self.stop()
-        return summarize(self.cfg, record, self.core.counters, self.opts.greedy, self.run_name, list(self.team.agents))
+        return summarize(self.cfg, record, self.core.counters, not self.opts.sample, self.run_name,
+                         list(self.team.agents))
 
     def stop(self) -> None:
         if not self._stopped:
@@ -110,24 +112,17 @@ class Deployment:
             self._reap()
             self.world.close()
             self.core.env.close()
-            shutil.rmtree(self._logs, ignore_errors=True)
+            shutil.rmtree(self._files, ignore_errors=True)
 
     # --- processes ---------------------------------------------------------------------------------
     def agent_command(self, name: str) -> list[str]:
-        c, o = self.cfg.channel, self.opts
-        return [
-            sys.executable, "-m", "a3c2", "deploy", "agent", "--id", name, str(self.run_dir),
-            "--run", self.run_name, "--connect", self.endpoint, "--listen", "tcp/127.0.0.1:0",
-            "--seed", str(o.seed), "--sample" if not o.greedy else "--greedy",
-            "--p-loss", repr(c.p_loss), "--noise", repr(c.noise), "--p-jumble", repr(c.p_jumble),
-            "--msg-wait", repr(o.msg_wait_s * 1000), "--start-timeout", repr(o.start_timeout_s),
-            # The world is this process, on this machine: when its token goes, it has ended.
-            "--world-grace", "0",
-        ]
+        return [sys.executable, "-m", "a3c2", "deploy", "agent", "--id", name, str(self.run_dir),
+                "--config", str(self.agent_config), "--run", self.run_name, "--connect", self.endpoint,
+                "--listen", "tcp/127.0.0.1:0"]
 
     def _spawn(self, name: str) -> subprocess.Popen:
         env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-        with open(self._logs / f"{name}.log", "wb") as log:
+        with open(self._files / f"{name}.log", "wb") as log:
             return subprocess.Popen(self.agent_command(name), stdout=log, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, env=env, start_new_session=True)
 
@@ -145,7 +140,7 @@ class Deployment:
         raise LaunchError(f"agent nodes {', '.join(missing)} did not come up within {self.opts.start_timeout_s:g} s")
 
     def _last_line(self, name: str) -> str:
-        text = (self._logs / f"{name}.log").read_text(errors="replace").strip().splitlines()
+        text = (self._files / f"{name}.log").read_text(errors="replace").strip().splitlines()
         return text[-1] if text else "(no output)"
 
     def _reap(self) -> None:

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import zenoh
 
+from a3c2.config import DeployConfig
 from a3c2.keys import RunKeys
 from a3c2.protocol.control import encode_stop
 from a3c2.transport import open_session
@@ -35,8 +36,8 @@ class WorldNodeOptions:
     connect: list[str] = field(default_factory=list)
     config_file: str | None = None
     mode: str | None = None
-    step_deadline_s: float = 0.2
-    settle_s: float = 0.5  # after the last expected node appeared: time for the agents' links to form
+    step_deadline_s: float = DeployConfig.step_deadline_s
+    settle_s: float = DeployConfig.settle_s  # after the last expected node appeared: for the agents' links to form
     report_timeout_s: float = 5.0
 
 

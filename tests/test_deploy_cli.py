@@ -17,7 +17,7 @@ from a3c2.cli.local_training import prepare_run_dir
 from a3c2.config import config_from_preset
 from a3c2.keys import RunKeys
 from a3c2.team_builder import EnvShape, build_team
-from a3c2.trained_team import CHECKPOINT_DIR
+from a3c2.run_dir import CHECKPOINT_DIR
 from a3c2.transport import free_tcp_port, loopback_endpoint, open_session
 
 

@@ -212,7 +212,8 @@ def test_backend_switch_default_reference_and_fallback():
         envs.make("mpe-tag", builtin_comm=True)  # tag has no built-in comm, on either backend
     for name in envs.names():
         summary = envs.registry.entry(name).summary
-        assert "backend: native" in summary and (("backend='mpe2'" in summary) == name.startswith("mpe-"))
+        with_mpe2 = name.startswith("mpe-") and name != "mpe-tag-duel"  # the self-play world is native only
+        assert "backend: native" in summary and (("backend='mpe2'" in summary) == with_mpe2)
 
 
 def test_native_single_env_extras_match_the_adapters():

@@ -3,6 +3,8 @@ that mpe-tag then runs (envs/frozen_actor.py, ``a3c2 freeze``)."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -13,6 +15,7 @@ import envs
 from a3c2 import run_dir
 from a3c2.cli import main
 from a3c2.config import config_from_preset
+from a3c2.evaluation import evaluate
 from a3c2.freeze import freeze_group
 from a3c2.team_builder import EnvShape, build_team
 from envs.frozen_actor import FrozenActor, FrozenActorError
@@ -131,3 +134,22 @@ def test_the_scripted_duel_chases_with_the_predators_and_evades_with_the_prey():
     minus_x, plus_y = 1, 4
     assert actions[0] == minus_x and actions[1] == plus_y  # each predator towards the prey
     assert actions[3] == minus_x  # the prey away from its nearest predator (at +x)
+
+
+def test_eval_faces_another_prey_with_env_arg(tmp_path):
+    duel, _ = duel_run(tmp_path)
+    freeze_group(duel, "prey", tmp_path / "prey")
+    cfg = config_from_preset("mpe-tag", {"model.size_x": 1})
+    team = build_team(cfg, EnvShape.probe(cfg), seed=1)
+    run = tmp_path / "tag"
+    run_dir.write_config(run, cfg)
+    run_dir.write_checkpoint(run, {f"params/{g}/{n}": a for g, t in team.param_arrays().items() for n, a in t.items()},
+                             {"env": "mpe-tag", "version": 0})
+    args = ["eval", str(run), "--episodes", "16", "--json", "--env-arg", f"prey_policy={tmp_path / 'prey'}"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    cfg.env.kwargs["prey_policy"] = str(tmp_path / "prey")
+    expected = evaluate(cfg, team, 16, 12345, greedy=True)
+    assert json.loads(result.output)["env/touches"] == expected["env/touches"]
+    bad = CliRunner().invoke(main, ["eval", str(run), "--env-arg", "prey_policy=/nonexistent"])
+    assert bad.exit_code == 2 and "is not a frozen actor" in bad.output

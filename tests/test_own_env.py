@@ -20,7 +20,7 @@ import envs
 from a3c2 import api
 from a3c2.cli import main
 from a3c2.config import ConfigError, config_from_preset
-from a3c2.trained_team import load_run
+from a3c2.run_dir import load_run
 
 A3C2 = [sys.executable, "-m", "a3c2"]
 ENV = "tests.own_env_fixture:make"

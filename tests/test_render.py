@@ -16,7 +16,8 @@ from a3c2.config import config_from_preset
 from a3c2.episode_drawing import draw_frame
 from a3c2.episode_render import record_episode
 from a3c2.team_builder import EnvShape, build_team
-from a3c2.trained_team import CHECKPOINT_DIR, CONFIG_FILE, load_run, team_from_run
+from a3c2.run_dir import CHECKPOINT_DIR, CONFIG_FILE, load_run
+from a3c2.trained_team import team_from_run
 
 # Short episodes for every environment: the step limits are the environments' own arguments.
 SHORT = {

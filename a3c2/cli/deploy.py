@@ -17,10 +17,11 @@ import torch
 
 import envs
 from a3c2.cli.errors import UserError
-from a3c2.config import Config, ConfigError, channel_overrides
-from a3c2.keys import validate_name
+from a3c2.cli.options import apply_flags, checked_run_name, deploy_options, fault_options, zenoh_options
+from a3c2.config import Config, ConfigError, DeployConfig, channel_overrides, deployment_from_file
 from a3c2.team_builder import EnvShape
-from a3c2.trained_team import load_run, team_from_run
+from a3c2.run_dir import load_run
+from a3c2.trained_team import team_from_run
 from a3c2.transport import TransportError
 from deploy.agent_core import AgentCore
 from a3c2.seeding import stream_seed
@@ -37,6 +38,9 @@ DEFAULT_RUN = "deploy"
 # In peer mode nobody forwards for others: an agent must accept its teammates' connections (which
 # Zenoh's gossip sets up) for messages to go agent to agent. Any interface, any free port.
 AGENT_DEFAULT_LISTEN = "tcp/0.0.0.0:0"
+WORLD_LISTEN_HELP = "a Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7448 (repeatable)"
+AGENT_LISTEN_HELP = ("a Zenoh endpoint to listen on, so teammates connect straight to this node (repeatable; "
+                     f"default {AGENT_DEFAULT_LISTEN} unless --zenoh-config is given)")
 
 
 class DefaultToRun(click.Group):
@@ -61,39 +65,6 @@ def _checkpoint_arg(fn):
     return click.argument("run_dir", metavar="CHECKPOINT_DIR", type=click.Path(path_type=Path))(fn)
 
 
-def _fault_options(fn):
-    fn = click.option("--p-jumble", type=float, default=None, help="override the jumble probability")(fn)
-    fn = click.option("--noise", type=float, default=None, help="override the message noise sigma")(fn)
-    return click.option("--p-loss", type=float, default=None,
-                        help="override the message loss probability (dropped at the receiver, on top of the network)")(fn)
-
-
-def _policy_options(fn):
-    fn = click.option("--sample/--greedy", default=False, help="sample actions instead of taking the most likely")(fn)
-    return click.option("--seed", default=12345, show_default=True, type=int,
-                        help="environment seed; agent j uses seed + 1000 (j + 1)")(fn)
-
-
-def _zenoh_options(listen_help: str):
-    def decorate(fn):
-        fn = click.option("--zenoh-config", type=click.Path(dir_okay=False), default=None,
-                          help="a Zenoh config file (mode, routers, TLS, user/password); flags apply on top")(fn)
-        fn = click.option("--listen", multiple=True, metavar="ENDPOINT", help=listen_help)(fn)
-        fn = click.option("--connect", multiple=True, metavar="ENDPOINT",
-                          help="a Zenoh endpoint to connect to, e.g. tcp/HOST:7447 (repeatable)")(fn)
-        return click.option("--run", default=DEFAULT_RUN, show_default=True,
-                            help="run name: every key lives under a3c2/<run>/")(fn)
-    return decorate
-
-
-def _world_timing_options(fn):
-    fn = click.option("--miss-action", default="last", show_default=True,
-                      help="action for an agent whose action is missing: 'last' (its last one this episode, "
-                           "else 0) or an action index")(fn)
-    return click.option("--step-deadline", default=200.0, show_default=True, type=float,
-                        help="milliseconds the world waits for the actions of a step")(fn)
-
-
 def _loaded(run_dir: Path, p_loss, noise, p_jumble) -> tuple[Config, dict, dict]:
     try:
         cfg, params, meta = load_run(run_dir)
@@ -102,14 +73,12 @@ def _loaded(run_dir: Path, p_loss, noise, p_jumble) -> tuple[Config, dict, dict]
         raise UserError(str(e)) from None
 
 
-def _checked(episodes: int, step_deadline: float, miss_action: str) -> str | int:
-    if episodes < 1:
-        raise UserError("--episodes must be >= 1")
-    if not step_deadline > 0:
-        raise UserError("--step-deadline must be > 0 milliseconds")
-    if miss_action != "last" and not miss_action.isdigit():
-        raise UserError(f"--miss-action must be 'last' or an action index, got {miss_action!r}")
-    return miss_action if miss_action == "last" else int(miss_action)
+def _deploy_config(options: dict, base: DeployConfig | None = None) -> DeployConfig:
+    """``base`` (default: DeployConfig's defaults) with the deploy flags given on top, checked."""
+    try:
+        return apply_flags(DeployConfig() if base is None else base, options).check()
+    except ConfigError as e:
+        raise UserError(str(e)) from None
 
 
 def _echo(result: dict, as_json: bool) -> None:
@@ -135,33 +104,25 @@ def _json_safe(value):
 
 @deploy.command("run")
 @_checkpoint_arg
-@click.option("--episodes", default=100, show_default=True, type=int)
-@_fault_options
-@_world_timing_options
-@_policy_options
-@click.option("--msg-wait", default=20.0, show_default=True, type=float,
-              help="milliseconds an agent waits for a teammate's late message")
-@click.option("--start-timeout", default=120.0, show_default=True, type=float, help="seconds for the nodes to come up")
+@fault_options
+@deploy_options("episodes", "step_deadline_s", "miss_action", "seed", "sample", "msg_wait_s", "start_timeout_s")
 @click.option("--serial", is_flag=True, help="every node in this process, in lockstep, without Zenoh (fast checks)")
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
-def run_command(run_dir, episodes, p_loss, noise, p_jumble, step_deadline, miss_action, seed, sample, msg_wait,
-                start_timeout, serial, as_json):
+def run_command(run_dir, p_loss, noise, p_jumble, serial, as_json, **options):
     """Start the world node and one process per agent on loopback, run N episodes, stop them all."""
-    miss = _checked(episodes, step_deadline, miss_action)
+    opts = _deploy_config(options, LaunchOptions())
     cfg, params, meta = _loaded(run_dir, p_loss, noise, p_jumble)
     try:
         team_from_run(cfg, params, meta)  # a checkpoint that does not fit fails here, not in J processes
-        check_miss_action(team_layout(cfg), miss)
+        check_miss_action(team_layout(cfg), opts.miss)
     except (ConfigError, ValueError) as e:
         raise UserError(str(e)) from None
     torch.set_num_threads(1)
     if serial:
-        _echo(run_serial(cfg, params, episodes, seed, greedy=not sample, miss_action=miss), as_json)
+        _echo(run_serial(cfg, params, opts.episodes, opts.seed, greedy=not opts.sample, miss_action=opts.miss), as_json)
         return
-    options = LaunchOptions(episodes=episodes, seed=seed, greedy=not sample, step_deadline_s=step_deadline / 1000,
-                            msg_wait_s=msg_wait / 1000, miss_action=miss, start_timeout_s=start_timeout)
     try:
-        with Deployment(run_dir, cfg, options) as deployment:
+        with Deployment(run_dir, cfg, opts) as deployment:
             result = deployment.run()
     except (LaunchError, TransportError) as e:
         raise UserError(str(e)) from None
@@ -173,43 +134,36 @@ def run_command(run_dir, episodes, p_loss, noise, p_jumble, step_deadline, miss_
 
 @deploy.command("world")
 @_checkpoint_arg
-@_zenoh_options("a Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7448 (repeatable)")
-@click.option("--episodes", default=100, show_default=True, type=int)
-@_world_timing_options
-@click.option("--seed", default=12345, show_default=True, type=int, help="environment seed")
+@zenoh_options(listen=True, default_run=DEFAULT_RUN, listen_help=WORLD_LISTEN_HELP)
+@deploy_options("episodes", "step_deadline_s", "miss_action", "seed", "start_timeout_s", "settle_s")
 @click.option("--agents", "wait_for", type=int, default=None,
               help="start once this many agent nodes are up (default: the whole team)")
-@click.option("--start-timeout", default=600.0, show_default=True, type=float,
-              help="seconds to wait for them; then start with those that came")
-@click.option("--settle", default=1.0, show_default=True, type=float,
-              help="seconds between the last node coming up and the first step (links between agents)")
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
-def world_command(run_dir, run, connect, listen, zenoh_config, episodes, step_deadline, miss_action, seed, wait_for,
-                  start_timeout, settle, as_json):
+def world_command(run_dir, run, connect, listen, zenoh_config, wait_for, as_json, **options):
     """Run the world node: the environment, stepping with the agent nodes that are there.
 
     Ctrl-C or SIGTERM ends the run after the step under way and prints the episodes finished."""
-    miss = _checked(episodes, step_deadline, miss_action)
+    opts = _deploy_config(options)
     cfg, _, _ = _loaded(run_dir, None, None, None)
-    run = _checked_name(run)
+    run = checked_run_name(run)
     env = make_env(cfg)
     team = layout_of(env, cfg)
     try:
-        core = WorldCore(env, team, seed, miss)
+        core = WorldCore(env, team, opts.seed, opts.miss)
     except ValueError as e:
         raise UserError(str(e)) from None
-    options = WorldNodeOptions(run=run, listen=list(listen), connect=list(connect), config_file=zenoh_config,
-                               step_deadline_s=step_deadline / 1000, settle_s=settle)
+    node_options = WorldNodeOptions(run=run, listen=list(listen), connect=list(connect), config_file=zenoh_config,
+                                    step_deadline_s=opts.step_deadline_s, settle_s=opts.settle_s)
     wanted = len(team.agents) if wait_for is None else wait_for
     try:
-        with WorldNode(core, options) as world:
+        with WorldNode(core, node_options) as world:
             # SIGINT / SIGTERM end the run after the step under way, with the summary of the
             # episodes finished and the agents told to stop (a world across hosts runs long).
             for sig in (signal.SIGTERM, signal.SIGINT):
                 signal.signal(sig, lambda *_: world.request_stop())
-            world.wait_for_agents(set(range(len(team.agents))), start_timeout,
+            world.wait_for_agents(set(range(len(team.agents))), opts.start_timeout_s,
                                   still_starting=lambda: len(world.present) < wanted and not world.stop_requested)
-            record = world.run(episodes)
+            record = world.run(opts.episodes)
             world.stop_agents()
     except TransportError as e:
         raise UserError(str(e)) from None
@@ -220,21 +174,17 @@ def world_command(run_dir, run, connect, listen, zenoh_config, episodes, step_de
 @deploy.command("agent")
 @click.option("--id", "agent_id", required=True, help="the agent: its name (e.g. agent_0) or index")
 @_checkpoint_arg
-@_zenoh_options("a Zenoh endpoint to listen on, so teammates connect straight to this node (repeatable; "
-                f"default {AGENT_DEFAULT_LISTEN} unless --zenoh-config is given)")
-@_fault_options
-@_policy_options
-@click.option("--msg-wait", default=20.0, show_default=True, type=float,
-              help="milliseconds to wait for a teammate's late message")
-@click.option("--start-timeout", default=600.0, show_default=True, type=float, help="seconds to wait for the world")
-@click.option("--world-grace", default=60.0, show_default=True, type=click.FloatRange(min=0),
-              help="seconds to wait for a world node that went away to come back before leaving (a network "
-                   "partition longer than Zenoh's 10 s lease looks the same as a world that ended)")
-def agent_command(agent_id, run_dir, run, connect, listen, zenoh_config, p_loss, noise, p_jumble, seed, sample,
-                  msg_wait, start_timeout, world_grace):
+@zenoh_options(listen=True, default_run=DEFAULT_RUN, listen_help=AGENT_LISTEN_HELP)
+@click.option("--config", "config_file", type=click.Path(path_type=Path), default=None, metavar="FILE",
+              help="the run's config and deploy options as `a3c2 deploy run` hands them to its agents (or a "
+                   "run's config.json); flags go on top")
+@fault_options
+@deploy_options("seed", "sample", "msg_wait_s", "start_timeout_s", "world_grace_s")
+def agent_command(agent_id, run_dir, run, connect, listen, zenoh_config, config_file, p_loss, noise, p_jumble,
+                  **options):
     """Run one agent node: its actor and communication network only."""
-    cfg, _, _ = _loaded(run_dir, p_loss, noise, p_jumble)
-    run = _checked_name(run)
+    cfg, opts = _agent_config(run_dir, config_file, p_loss, noise, p_jumble, options)
+    run = checked_run_name(run)
     torch.set_num_threads(1)
     team = team_layout(cfg)
     try:
@@ -242,12 +192,12 @@ def agent_command(agent_id, run_dir, run, connect, listen, zenoh_config, p_loss,
         policy = load_agent_policy(run_dir, cfg, EnvShape.probe(cfg), agent)
     except (ValueError, ConfigError) as e:
         raise UserError(str(e)) from None
-    core = AgentCore(cfg, team, agent, policy, stream_seed(seed, agent), greedy=not sample)
+    core = AgentCore(cfg, team, agent, policy, stream_seed(opts.seed, agent), greedy=not opts.sample)
     if not listen and zenoh_config is None:
         listen = [AGENT_DEFAULT_LISTEN]
     node = AgentNode(core, AgentNodeOptions(run=run, connect=list(connect), listen=list(listen),
-                                            config_file=zenoh_config, msg_wait_s=msg_wait / 1000,
-                                            start_timeout_s=start_timeout, world_grace_s=world_grace))
+                                            config_file=zenoh_config, msg_wait_s=opts.msg_wait_s,
+                                            start_timeout_s=opts.start_timeout_s, world_grace_s=opts.world_grace_s))
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: node.inbox.request_stop())
     try:
@@ -256,8 +206,14 @@ def agent_command(agent_id, run_dir, run, connect, listen, zenoh_config, p_loss,
         raise UserError(str(e)) from None
 
 
-def _checked_name(run: str) -> str:
+def _agent_config(run_dir: Path, config_file: Path | None, p_loss, noise, p_jumble,
+                  options: dict) -> tuple[Config, DeployConfig]:
+    """The agent's config and deploy options: the --config file's (else the run's and the defaults)
+    with the flags given on top."""
+    if config_file is None:
+        return _loaded(run_dir, p_loss, noise, p_jumble)[0], _deploy_config(options)
     try:
-        return validate_name(run, "run name")
-    except ValueError as e:
+        cfg, base = deployment_from_file(config_file)
+        return channel_overrides(cfg, p_loss, noise, p_jumble), _deploy_config(options, base)
+    except (ConfigError, envs.UnknownEnvError) as e:
         raise UserError(str(e)) from None

@@ -9,9 +9,11 @@ import click
 import torch
 
 from a3c2.cli.errors import UserError
+from a3c2.cli.options import apply_env_args, env_arg_option, fault_options
 from a3c2.config import ConfigError, channel_overrides
 from a3c2.evaluation import evaluate, result_lines
-from a3c2.trained_team import load_run, team_from_run
+from a3c2.run_dir import load_run
+from a3c2.trained_team import team_from_run
 import envs
 
 
@@ -20,20 +22,22 @@ import envs
 @click.option("--episodes", default=100, show_default=True, type=int)
 @click.option("--seed", default=12345, show_default=True, type=int)
 @click.option("--sample/--greedy", default=False, help="sample actions instead of taking the most likely")
-@click.option("--p-loss", type=float, default=None, help="override the message loss probability")
-@click.option("--noise", type=float, default=None, help="override the message noise sigma")
-@click.option("--p-jumble", type=float, default=None, help="override the jumble probability")
+@fault_options
+@env_arg_option
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
-def evaluate_command(run_dir, episodes, seed, sample, p_loss, noise, p_jumble, as_json):
-    """Evaluate the checkpoint in RUN_DIR."""
+def evaluate_command(run_dir, episodes, seed, sample, p_loss, noise, p_jumble, env_args, as_json):
+    """Evaluate the checkpoint in RUN_DIR (--env-arg changes its environment, e.g. mpe-tag's
+    prey_policy=DIR to face another prey)."""
     if episodes < 1:
         raise UserError("--episodes must be >= 1")
     try:
         cfg, params, meta = load_run(run_dir)
-        cfg = channel_overrides(cfg, p_loss, noise, p_jumble)
+        cfg = apply_env_args(channel_overrides(cfg, p_loss, noise, p_jumble), env_args)
         team, _ = team_from_run(cfg, params, meta)
     except (ConfigError, envs.UnknownEnvError) as e:
         raise UserError(str(e)) from None
+    except (TypeError, ValueError) as e:
+        raise UserError(f"environment {cfg.env.name!r} rejected its arguments: {e}") from None
     torch.set_num_threads(1)
     result = evaluate(cfg, team, episodes, seed, greedy=not sample)
     result["checkpoint_version"] = meta.get("version")

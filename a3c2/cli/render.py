@@ -10,7 +10,8 @@ import torch
 import envs
 from a3c2.cli.errors import UserError
 from a3c2.config import ConfigError
-from a3c2.trained_team import load_run, team_from_run
+from a3c2.run_dir import load_run
+from a3c2.trained_team import team_from_run
 
 FORMATS = (".gif", ".png")
 

@@ -9,53 +9,28 @@ env-step and episode counters.
 
 from __future__ import annotations
 
-import json
-import os
 import signal
-import tempfile
 from pathlib import Path
 
 import click
 import torch
 
-from a3c2.checkpoint import CheckpointError, load_checkpoint
+from a3c2 import run_dir
+from a3c2.checkpoint import CheckpointError
 from a3c2.cli.errors import UserError
-from a3c2.cli.options import apply_options, config_from_options, training_options
+from a3c2.cli.options import (apply_options, checked_run_name, config_from_options, config_of_file, training_options,
+                              zenoh_options)
 from a3c2.config import Config, ConfigError
-from a3c2.keys import validate_name
 from a3c2.team_builder import EnvShape
-from a3c2.trained_team import CHECKPOINT_DIR, CONFIG_FILE
 from a3c2.transport import TransportError, open_session
 from envs import UnknownEnvError
 from parameter_server.checkpointing import restore_checkpoint
 from parameter_server.core import ParameterServerCore
 from parameter_server.process import ParameterServerProcess
 
-DEFAULT_RUN = "default"
 # A server told to --connect (to a router, say) fails after this long instead of waiting silently.
 CONNECT_TIMEOUT_S = 10.0
-
-
-def zenoh_options(listen: bool):
-    """--run, --connect, --zenoh-config (and --listen for the server): the same on every command."""
-    def decorate(fn):
-        fn = click.option("--zenoh-config", type=click.Path(dir_okay=False), default=None,
-                          help="a Zenoh config file (mode, routers, TLS, user/password); flags apply on top")(fn)
-        fn = click.option("--connect", multiple=True, metavar="ENDPOINT",
-                          help="a Zenoh endpoint to connect to, e.g. tcp/HOST:7447 (repeatable)")(fn)
-        if listen:
-            fn = click.option("--listen", multiple=True, metavar="ENDPOINT",
-                              help="a Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")(fn)
-        return click.option("--run", default=DEFAULT_RUN, show_default=True,
-                            help="run name: every key lives under a3c2/<run>/")(fn)
-    return decorate
-
-
-def checked_run_name(run: str) -> str:
-    try:
-        return validate_name(run, "run name")
-    except ValueError as e:
-        raise UserError(str(e)) from None
+RESUME_ADVICE = "choose a new --out directory, or --resume"
 
 
 def install_stop_signals(on_stop) -> None:
@@ -71,10 +46,9 @@ def install_stop_signals(on_stop) -> None:
 @zenoh_options(listen=True)
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="run directory: config, metrics, TensorBoard, checkpoints (none: keep nothing)")
-@click.option("--resume", is_flag=True, help="continue the run in --out from its last checkpoint")
-@click.option("--config", "config_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="a run's config.json (as a3c2 train writes it): the run is built from it exactly, "
-                   "flags given on top; with --resume it replaces the checkpoint's")
+@click.option("--resume", is_flag=True,
+              help="continue the run in --out from its last checkpoint (with --config, the file's config "
+                   "replaces the checkpoint's; flags go on top of either)")
 @click.option("--progress/--no-progress", default=True, help="show a progress bar")
 def server(preset, env_name, env_args, run, listen, connect, zenoh_config, out, resume, config_file, progress,
            **options):
@@ -105,37 +79,26 @@ def build_core(preset, env_args, options, out: Path | None, resume: bool,
                env: str | None = None, config_file: Path | None = None) -> tuple[ParameterServerCore, dict]:
     """The core, fresh or restored from --out; every user error is one line, exit 2."""
     try:
-        given = config_of_file(config_file, preset, env) if config_file is not None else None
+        given = (config_of_file(config_file, preset, env, options.get("paper"))
+                 if config_file is not None else None)
         if resume:
             return resumed_core(preset, env_args, options, out, env, given)
         cfg = (apply_options(given, env_args, options) if given is not None
                else config_from_options(preset, env_args, options, env))
-        if out is not None and out.exists() and any(out.iterdir()):
-            raise ConfigError(f"{out} already holds files; choose a new --out directory, or --resume")
+        if out is not None:
+            run_dir.require_new(out, RESUME_ADVICE)
         return ParameterServerCore(cfg, EnvShape.probe(cfg)), {}
     except (ConfigError, UnknownEnvError, CheckpointError) as e:
         raise UserError(str(e)) from None
     except (TypeError, ValueError) as e:
-        raise UserError(f"environment {env or preset!r} rejected its arguments: {e}") from None
-
-
-def config_of_file(path: Path, preset: str | None, env: str | None) -> Config:
-    """The config a --config file holds (no --preset or --env beside it: the file says both)."""
-    if preset is not None or env is not None:
-        raise ConfigError("--config holds the preset and the env: give it without --preset or --env")
-    try:
-        return Config.from_dict(json.loads(path.read_text()))
-    except OSError as e:
-        raise ConfigError(f"--config {path}: {e.strerror}") from None
-    except (json.JSONDecodeError, TypeError, KeyError, ValueError) as e:
-        raise ConfigError(f"--config {path} is not a run's config.json: {e}") from None
+        raise UserError(f"environment {env or preset or str(config_file)!r} rejected its arguments: {e}") from None
 
 
 def resumed_core(preset, env_args, options, out: Path | None, env: str | None = None,
                  given: Config | None = None) -> tuple[ParameterServerCore, dict]:
     if out is None:
         raise ConfigError("--resume needs the --out directory of the run to continue")
-    _, meta = load_checkpoint(out / CHECKPOINT_DIR)
+    _, meta = run_dir.read_checkpoint(out)
     saved = given.to_dict() if given is not None else meta["config"]
     cfg = resumed_config(saved, preset, env_args, options, env)
     core = ParameterServerCore(cfg, EnvShape.probe(cfg))
@@ -157,11 +120,10 @@ def resumed_config(saved: dict, preset: str | None, env_args, options: dict, env
 
 
 def write_run_config(out: Path, cfg: Config, fresh: bool) -> None:
-    """config.json of the run, replaced atomically (a resumed run may change its limits)."""
-    out.mkdir(parents=True, exist_ok=True)
-    if fresh and any(out.iterdir()):
-        raise UserError(f"{out} already holds files; choose a new --out directory, or --resume")
-    fd, temp = tempfile.mkstemp(dir=out, prefix=f".tmp-{CONFIG_FILE}.")
-    with os.fdopen(fd, "w") as file:
-        file.write(cfg.to_json())
-    os.replace(temp, out / CONFIG_FILE)
+    """config.json of the run (a resumed run may change its limits)."""
+    if fresh:
+        try:
+            run_dir.require_new(out, RESUME_ADVICE)
+        except ConfigError as e:
+            raise UserError(str(e)) from None
+    run_dir.write_config(out, cfg)

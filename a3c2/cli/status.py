@@ -7,7 +7,7 @@ import json
 import click
 
 from a3c2.cli.errors import UserError
-from a3c2.cli.server import checked_run_name, zenoh_options
+from a3c2.cli.options import checked_run_name, zenoh_options
 from a3c2.keys import RunKeys
 from a3c2.protocol.training import decode_status
 from a3c2.transport import TransportError, open_session, query

@@ -18,6 +18,7 @@ from a3c2.cli.options import config_from_options, training_options
 from a3c2.config import ConfigError
 from a3c2.cli.local_training import prepare_run_dir, run_in_process
 from a3c2.cli.process_training import TrainingFailed, run_processes
+from a3c2.run_dir import require_new
 from a3c2.team_builder import EnvShape
 from envs import UnknownEnvError
 
@@ -28,14 +29,14 @@ from envs import UnknownEnvError
 @click.option("--progress/--no-progress", default=True, help="show a progress bar")
 @click.option("--in-process", is_flag=True,
               help="server core and worker loops as threads of this one process, without Zenoh")
-def train(preset, env_name, env_args, out, progress, in_process, **options):
+def train(preset, env_name, env_args, config_file, out, progress, in_process, **options):
     """Train a team: a server and --workers worker processes on loopback (or --in-process)."""
-    cfg = checked_config(preset, env_name, env_args, options)
+    cfg = checked_config(preset, env_name, env_args, options, config_file)
     try:
         if in_process:
             prepare_run_dir(out, cfg)
-        elif out.exists() and any(out.iterdir()):
-            raise ConfigError(f"{out} already holds files; choose a new --out directory")
+        else:
+            require_new(out)
     except ConfigError as e:
         raise UserError(str(e)) from None
     if in_process:
@@ -49,15 +50,15 @@ def train(preset, env_name, env_args, out, progress, in_process, **options):
                f"checkpoint in {out}")
 
 
-def checked_config(preset, env_name, env_args, options):
+def checked_config(preset, env_name, env_args, options, config_file=None):
     """The run's config, its environment built and checked once; any user error is one line, exit 2
     (before anything is written)."""
     try:
-        cfg = config_from_options(preset, env_args, options, env_name)
+        cfg = config_from_options(preset, env_args, options, env_name, config_file)
         EnvShape.probe(cfg)
         return cfg
     except (ConfigError, UnknownEnvError) as e:
         raise UserError(str(e)) from None
     except (TypeError, ValueError) as e:
-        raise UserError(f"environment {env_name or preset!r} rejected its arguments: {e}") from None
+        raise UserError(f"environment {env_name or preset or str(config_file)!r} rejected its arguments: {e}") from None
 

@@ -15,7 +15,8 @@ import threading
 import click
 
 from a3c2.cli.errors import UserError
-from a3c2.cli.server import checked_run_name, install_stop_signals, zenoh_options
+from a3c2.cli.options import checked_run_name, zenoh_options
+from a3c2.cli.server import install_stop_signals
 from a3c2.config import ConfigError
 from a3c2.keys import validate_name
 from a3c2.transport import TransportError

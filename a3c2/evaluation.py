@@ -10,8 +10,8 @@ import numpy as np
 
 import envs
 from a3c2.config import Config
+from a3c2.episode_stats import mean_metrics
 from a3c2.rollout import RolloutCollector
-from a3c2.run_log import mean_metrics
 from a3c2.team import Team
 
 

@@ -3,7 +3,7 @@
 Both are measured with the episode statistics of ``a3c2 eval`` (``a3c2.cli.evaluate.evaluate``):
 each of the B env copies contributes the same number of episodes (taking the first N episodes
 to finish would favour the short ones), and the result is the same dict: return mean and std,
-length mean and the ``env/<metric>`` means of ``a3c2.run_log.mean_metrics``.
+length mean and the ``env/<metric>`` means of ``a3c2.episode_stats.mean_metrics``.
 
 A policy here is a callable ``act(vec) -> actions [B, J] int64`` called before every step;
 ``random_policy`` samples each agent's valid actions uniformly, ``oracle_policy`` is the env's
@@ -19,7 +19,7 @@ from typing import Callable
 import numpy as np
 
 import envs
-from a3c2.run_log import mean_metrics
+from a3c2.episode_stats import mean_metrics
 from envs.oracles import oracle_for
 from envs.scripted_teams import SCRIPTED_TEAMS
 

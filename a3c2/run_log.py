@@ -15,10 +15,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from a3c2.episode_stats import EpisodeStats
 from a3c2.service import WorkerReport
-
-_SKIP = {"env", "return", "length"}
-
 
 class RunLog:
     """A run's counters, its metrics.jsonl and its progress line, fed by the workers' reports."""
@@ -31,7 +29,7 @@ class RunLog:
         self.messages_attempted = 0
         self.messages_lost = 0
         self._lock = threading.Lock()
-        self._window: list[dict] = []
+        self._window = EpisodeStats()
         self._losses: list[dict] = []
         self._t0 = time.monotonic()
         self._last_t, self._last_steps, self._last_agent_steps = self._t0, env_steps, agent_steps
@@ -49,10 +47,10 @@ class RunLog:
         with self._lock:
             self.env_steps += report.env_steps
             self.agent_steps += report.agent_steps
-            self.episodes += len(report.episodes)
+            self.episodes += report.episodes.count
             self.messages_attempted += report.messages_attempted
             self.messages_lost += report.messages_lost
-            self._window.extend(report.episodes)
+            self._window = self._window.merge(report.episodes)
             if report.losses:
                 self._losses.append(report.losses)
 
@@ -60,7 +58,7 @@ class RunLog:
         """Write one metrics line (and TensorBoard scalars) for the interval since the last one."""
         with self._lock:
             window, losses = self._window, self._losses
-            self._window, self._losses = [], []
+            self._window, self._losses = EpisodeStats(), []
             now = time.monotonic()
             dt = max(now - self._last_t, 1e-9)
             line = {
@@ -72,13 +70,7 @@ class RunLog:
                 "agent_steps_per_s": (self.agent_steps - self._last_agent_steps) / dt,
             }
             self._last_t, self._last_steps, self._last_agent_steps = now, self.env_steps, self.agent_steps
-        if window:
-            returns = np.array([e["return"] for e in window])
-            line["episodes_in_interval"] = len(window)
-            line["return_mean"] = float(returns.mean())
-            line["return_std"] = float(returns.std())
-            line["length_mean"] = float(np.mean([e["length"] for e in window]))
-            line.update(mean_metrics(window))
+        line.update(window.line())
         if losses:
             for key in losses[0]:
                 line[key] = float(np.mean([d[key] for d in losses if key in d]))
@@ -114,21 +106,6 @@ class RunLog:
             self._jsonl.close()
         if self._tb is not None:
             self._tb.close()
-
-
-def mean_metrics(window: list[dict]) -> dict:
-    """Mean of every numeric environment metric over the interval's episodes, as env/<name>."""
-    out = {}
-    keys = dict.fromkeys(k for e in window for k in e)
-    for key in keys:
-        if key in _SKIP:
-            continue
-        # NaN marks "not defined for this episode" (e.g. no car exited): left out of the mean.
-        values = [float(e[key]) for e in window
-                  if isinstance(e.get(key), (int, float, bool)) and math.isfinite(float(e[key]))]
-        if values:
-            out[f"env/{key}"] = float(np.mean(values))
-    return out
 
 
 def _tb_tag(key: str) -> str:

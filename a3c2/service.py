@@ -6,10 +6,13 @@ on ``ps/update`` / ``ps/params``. Both sides see only these plain records (numpy
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+
+from a3c2.episode_stats import EpisodeStats
 
 Arrays = dict[str, dict[str, np.ndarray]]  # {group: {tensor name: array}}
 
@@ -41,24 +44,25 @@ class PushReply:
 
 @dataclass
 class WorkerReport:
-    """What a worker publishes of its rollouts (merged, at most every 0.1 s): throughput, episodes and losses."""
+    """What a worker publishes of its rollouts (merged, at most every 0.1 s): throughput, the
+    finished episodes' stats and losses."""
 
     worker: str
     env_steps: int
     agent_steps: int
-    episodes: list[dict] = field(default_factory=list)
+    episodes: EpisodeStats = field(default_factory=EpisodeStats)
     losses: dict[str, float] = field(default_factory=dict)
     messages_attempted: int = 0
     messages_lost: int = 0
 
     @classmethod
     def merged(cls, reports: list["WorkerReport"]) -> "WorkerReport":
-        """One report for several rollouts of one worker: counts summed, episodes kept, losses averaged."""
+        """One report for several rollouts of one worker: counts summed, episodes merged, losses averaged."""
         keys = dict.fromkeys(k for r in reports for k in r.losses)
         losses = {k: sum(r.losses[k] for r in reports if k in r.losses) / sum(k in r.losses for r in reports)
                   for k in keys}
         return cls(reports[0].worker, sum(r.env_steps for r in reports), sum(r.agent_steps for r in reports),
-                   [e for r in reports for e in r.episodes], losses,
+                   functools.reduce(EpisodeStats.merge, (r.episodes for r in reports), EpisodeStats()), losses,
                    sum(r.messages_attempted for r in reports), sum(r.messages_lost for r in reports))
 
 

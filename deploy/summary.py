@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from a3c2.config import Config
-from a3c2.run_log import mean_metrics
+from a3c2.episode_stats import mean_metrics
 from deploy.world_core import WorldCounters, WorldRun
 
 

@@ -41,10 +41,11 @@ class HiddenRewardCore(BatchedCore):
 
     def reset_copies(self, idx, seeds=None):
         self.seed_copies(idx, seeds)
+        # One draw per copy: the same numbers, in the same order, as the goal's then the positions'.
         for b in idx:
-            rng = self.rngs[b]
-            self.goal[b] = rng.integers(0, self.size, 2)
-            self.pos[b] = rng.integers(0, self.size, (self.num_agents, 2))
+            cells = self.rngs[b].integers(0, self.size, 2 + 2 * self.num_agents)
+            self.goal[b] = cells[:2]
+            self.pos[b] = cells[2:].reshape(self.num_agents, 2)
         self.t[idx] = 0
         self.found[idx] = False
         self.found_at[idx] = 0

@@ -35,6 +35,15 @@ def test_hidden_reward_counts_agents_on_the_cell():
     assert obs[3, 1:].tolist() == [0.0, 0.0]
 
 
+def test_hidden_reward_draws_the_cell_then_the_agents_from_each_copy_s_seed():
+    core = HiddenRewardCore(num_envs=3, num_agents=4, size=5)
+    core.reset_copies(np.arange(3), [7, 8, 9])
+    for b, seed in enumerate([7, 8, 9]):
+        rng = np.random.default_rng(seed)
+        np.testing.assert_array_equal(core.goal[b], rng.integers(0, 5, 2))
+        np.testing.assert_array_equal(core.pos[b], rng.integers(0, 5, (4, 2)))
+
+
 def test_hidden_reward_moves_wrap_around_the_torus():
     core = hidden()
     core.goal[0] = [4, 4]

@@ -14,6 +14,7 @@ import torch
 
 import envs
 from a3c2.config import Config
+from a3c2.episode_stats import EpisodeStats
 from a3c2.gradients import rollout_gradients
 from a3c2.rollout import RolloutCollector
 from a3c2.service import GradientPush, ParameterService, PushReply, WorkerReport
@@ -63,7 +64,7 @@ class WorkerLoop:
             stop = self._take(self._pending.result()) if self._pending is not None else False
             self._pending = self._pusher.submit(self.service.push, push)
         self._unreported.append(WorkerReport(
-            self.worker_id, ro.env_steps, ro.agent_steps, ro.episodes, losses,
+            self.worker_id, ro.env_steps, ro.agent_steps, EpisodeStats.of(ro.episodes), losses,
             ro.messages_attempted, ro.messages_lost))
         if stop or time.monotonic() - self._reported_at >= REPORT_PERIOD_S:
             self.flush_report()

@@ -21,6 +21,7 @@ import msgpack
 import numpy as np
 
 from a3c2 import wire
+from a3c2.episode_stats import EpisodeStats
 from a3c2.keys import validate_name
 from a3c2.service import Arrays, GradientPush, WorkerReport
 from a3c2.wire import GroupLayout, WireError
@@ -29,7 +30,6 @@ PUSH, PUSH_REPLY, PARAMS, STATUS, STATS, ERROR = "push", "push_reply", "params",
 
 MAX_INCARNATION_CHARS = 64
 MAX_STATS_BYTES = 1 << 20
-MAX_EPISODES_PER_REPORT = 100_000
 MAX_REPLY_BYTES = 1 << 30
 MAX_STATUS_BYTES = 1 << 24
 
@@ -235,7 +235,7 @@ def encode_stats(run: str, report: WorkerReport) -> bytes:
         "worker": report.worker,
         "env_steps": int(report.env_steps),
         "agent_steps": int(report.agent_steps),
-        "episodes": [plain_numbers(e) for e in report.episodes],
+        "episodes": encode_episode_stats(report.episodes),
         "losses": plain_numbers(report.losses),
         "messages_attempted": int(report.messages_attempted),
         "messages_lost": int(report.messages_lost),
@@ -248,14 +248,36 @@ def decode_stats(data: bytes, run: str, key_worker: str) -> WorkerReport:
     worker = _name(m, "worker")
     if worker != key_worker:
         raise WireError("malformed", f"stats of {worker!r} published under stats/{key_worker}")
-    episodes = m.get("episodes")
-    if not isinstance(episodes, list) or len(episodes) > MAX_EPISODES_PER_REPORT:
-        raise WireError("malformed", "episodes must be a list of maps")
     return WorkerReport(
         worker, wire.count(m, "env_steps"), wire.count(m, "agent_steps"),
-        [wire.numbers(e, "episode") for e in episodes], wire.numbers(m.get("losses"), "losses"),
+        decode_episode_stats(wire.typed(m, "episodes", dict)), wire.numbers(m.get("losses"), "losses"),
         wire.count(m, "messages_attempted"), wire.count(m, "messages_lost"),
     )
+
+
+def encode_episode_stats(stats: EpisodeStats) -> dict:
+    return {"count": stats.count, "return_mean": stats.return_mean, "return_m2": stats.return_m2,
+            "length_sum": stats.length_sum, "metric_sums": stats.metric_sums, "metric_counts": stats.metric_counts}
+
+
+def decode_episode_stats(m: dict) -> EpisodeStats:
+    """Finished episodes' stats: a count, finite sums, and a count of at most that per metric."""
+    count = wire.count(m, "count")
+    floats = [_finite(m, name) for name in ("return_mean", "return_m2", "length_sum")]
+    sums, counts = wire.numbers(m.get("metric_sums"), "metric_sums"), m.get("metric_counts")
+    if not isinstance(counts, dict) or set(counts) != set(sums) or not all(
+            type(n) is int and 0 < n <= count for n in counts.values()):
+        raise WireError("malformed", "metric_counts must give each metric of metric_sums a count of 1 to count")
+    if not all(math.isfinite(v) for v in sums.values()):
+        raise WireError("malformed", "metric_sums must be finite")
+    return EpisodeStats(count, *floats, {k: float(v) for k, v in sums.items()}, dict(counts))
+
+
+def _finite(m: dict, field: str) -> float:
+    value = m.get(field)
+    if type(value) not in (int, float) or not math.isfinite(value):
+        raise WireError("malformed", f"field {field!r} must be a finite number, got {value!r}")
+    return float(value)
 
 
 def plain_numbers(values: dict) -> dict[str, float | int | bool]:

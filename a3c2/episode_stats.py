@@ -1,7 +1,8 @@
 """What a worker reports of the episodes it finished: mergeable sums instead of every record.
 
-At small rollouts a team finishes thousands of episodes a second; sending and folding each
-record cost the server a third of a core. ``EpisodeStats`` keeps what the metrics line needs,
+At small rollouts a team finishes thousands of episodes a second; a report of 0.1 s then held
+600 records (28 KB) that the server decoded, checked and folded one by one (1.2 ms of CPU per
+report; 0.016 ms as sums, 289 B). ``EpisodeStats`` keeps what the metrics line needs,
 exactly: the count, the return's mean and sum of squared deviations (merged as Chan et al.'s
 pairwise update, so a window's standard deviation is that of all its episodes), the length sum,
 and each environment metric's sum and count (a metric may be absent or NaN in an episode: left

@@ -24,4 +24,4 @@ def freeze_command(run, group, out):
         raise UserError(str(e)) from None
     click.echo(f"wrote {out}: the {group} actor of {frozen['source']['env']} at version "
                f"{frozen['source']['version']} ({frozen['obs_dim']} observation values, {frozen['num_actions']} actions); "
-               f"use it with --env-arg prey_policy='\"{out}\"'")
+               f"use it with --env-arg prey_policy={out}")

@@ -37,9 +37,11 @@ def test_two_runs_on_one_network_never_see_each_other(processes, tmp_path):
         worker_b = processes.worker("wb", run_b, endpoint, *joined)
         client_a, client_b = Client(endpoint, run_a, mode="client"), Client(endpoint, run_b, mode="client")
         try:
-            wait_for(lambda: worker_updates(client_a.status(), "wa") >= 5 and worker_updates(client_b.status(), "wb") >= 5,
-                     TIMEOUT_S, "both runs to train")
-            assert {f"a3c2/{run_a}/stats/wa", f"a3c2/{run_b}/stats/wb"} <= seen  # one network
+            # Both runs' statistics cross the router (one network); a worker reports at most every
+            # 0.1 s, so its first report can come after its fifth update.
+            stats_keys = {f"a3c2/{run_a}/stats/wa", f"a3c2/{run_b}/stats/wb"}
+            wait_for(lambda: worker_updates(client_a.status(), "wa") >= 5 and worker_updates(client_b.status(), "wb") >= 5
+                     and stats_keys <= seen, TIMEOUT_S, "both runs to train and report")
             a, b = status_of(client_a), status_of(client_b)
             assert set(a["workers"]) == {"wa"} and set(b["workers"]) == {"wb"}
             assert a["workers_alive"] == 1 and b["workers_alive"] == 1

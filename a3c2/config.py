@@ -236,8 +236,12 @@ def choices(cls) -> dict[str, tuple]:
 
 @functools.cache
 def field_docs(cls) -> dict[str, str]:
-    """The docstring under each field of the dataclass ``cls``, on one line (the help of its flag)."""
-    body = ast.parse(inspect.getsource(cls)).body[0].body
+    """The docstring under each field of the dataclass ``cls``, on one line (the help of its flag).
+    Without the source (an install that ships only bytecode) the flags simply have no help."""
+    try:
+        body = ast.parse(inspect.getsource(cls)).body[0].body
+    except (OSError, TypeError):
+        return {}
     return {node.target.id: " ".join(doc.value.value.split()) for node, doc in zip(body, body[1:])
             if isinstance(node, ast.AnnAssign) and isinstance(doc, ast.Expr)
             and isinstance(doc.value, ast.Constant) and isinstance(doc.value.value, str)}

@@ -11,25 +11,19 @@ import time
 import pytest
 from click.testing import CliRunner
 
-from a3c2.checkpoint import save_checkpoint
 from a3c2.cli import main
-from a3c2.cli.local_training import prepare_run_dir
 from a3c2.config import config_from_preset
 from a3c2.keys import RunKeys
-from a3c2.team_builder import EnvShape, build_team
-from a3c2.run_dir import CHECKPOINT_DIR
 from a3c2.transport import free_tcp_port, loopback_endpoint, open_session
+from tests.run_fixtures import untrained_run
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     """A run directory holding freshly initialized parameters (no training needed here)."""
     cfg = config_from_preset("hidden-reward").check()
-    team = build_team(cfg, EnvShape.probe(cfg), seed=0)
     out = tmp_path_factory.mktemp("cli") / "run"
-    prepare_run_dir(out, cfg)
-    tensors = {f"params/{g}/{n}": a for g, group in team.param_arrays().items() for n, a in group.items()}
-    save_checkpoint(out / CHECKPOINT_DIR, tensors, {"env": cfg.env.name, "version": 0})
+    untrained_run(out, cfg)
     return out
 
 

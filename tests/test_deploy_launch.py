@@ -7,25 +7,19 @@ import dataclasses
 
 import pytest
 
-from a3c2.checkpoint import save_checkpoint
 from a3c2.cli.deploy import _agent_config, agent_command
 from a3c2.cli.errors import UserError
-from a3c2.cli.local_training import prepare_run_dir
 from a3c2.config import DeployConfig, config_from_preset, deployment_from_file, deployment_json
-from a3c2.run_dir import CHECKPOINT_DIR
-from a3c2.team_builder import EnvShape, build_team
 from deploy.launch import Deployment, LaunchOptions
+from tests.run_fixtures import untrained_run
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     """A run directory holding freshly initialized parameters (no training needed here)."""
     cfg = config_from_preset("hidden-reward", {"model.comm_channels": 4}).check()
-    team = build_team(cfg, EnvShape.probe(cfg), seed=0)
     out = tmp_path_factory.mktemp("launch") / "run"
-    prepare_run_dir(out, cfg)
-    tensors = {f"params/{g}/{n}": a for g, group in team.param_arrays().items() for n, a in group.items()}
-    save_checkpoint(out / CHECKPOINT_DIR, tensors, {"env": cfg.env.name, "version": 0})
+    untrained_run(out, cfg)
     return out
 
 

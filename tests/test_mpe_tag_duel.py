@@ -12,15 +12,14 @@ from click.testing import CliRunner
 from mpe2.simple_tag.simple_tag import parallel_env as mpe2_simple_tag
 
 import envs
-from a3c2 import run_dir
 from a3c2.cli import main
 from a3c2.config import config_from_preset
 from a3c2.evaluation import evaluate
 from a3c2.freeze import freeze_group
-from a3c2.team_builder import EnvShape, build_team
 from envs.frozen_actor import FrozenActor, FrozenActorError
 from envs.mpe_native_tag_duel import out_of_bounds
 from envs.oracles import oracle_for
+from tests.run_fixtures import untrained_run
 
 
 def test_every_agent_s_observation_and_reward_equals_mpe2_s_simple_tag_step_for_step():
@@ -72,12 +71,8 @@ def test_prey_policy_belongs_to_mpe_tag():
 def duel_run(root, **overrides):
     """A run directory of mpe-tag-duel as training leaves it, holding an untrained team."""
     cfg = config_from_preset("mpe-tag-duel", {"model.size_x": 1, **overrides})
-    team = build_team(cfg, EnvShape.probe(cfg), seed=3)
-    run = root / "duel"
-    run_dir.write_config(run, cfg)
-    tensors = {f"params/{g}/{n}": a for g, named in team.param_arrays().items() for n, a in named.items()}
-    run_dir.write_checkpoint(run, tensors, {"env": cfg.env.name, "version": 7})
-    return run, team
+    team = untrained_run(root / "duel", cfg, seed=3, version=7)
+    return root / "duel", team
 
 
 def test_the_frozen_prey_acts_as_the_trained_prey_s_greedy_actor(tmp_path):
@@ -140,11 +135,8 @@ def test_eval_faces_another_prey_with_env_arg(tmp_path):
     duel, _ = duel_run(tmp_path)
     freeze_group(duel, "prey", tmp_path / "prey")
     cfg = config_from_preset("mpe-tag", {"model.size_x": 1})
-    team = build_team(cfg, EnvShape.probe(cfg), seed=1)
     run = tmp_path / "tag"
-    run_dir.write_config(run, cfg)
-    run_dir.write_checkpoint(run, {f"params/{g}/{n}": a for g, t in team.param_arrays().items() for n, a in t.items()},
-                             {"env": "mpe-tag", "version": 0})
+    team = untrained_run(run, cfg, seed=1)
     args = ["eval", str(run), "--episodes", "16", "--json", "--env-arg", f"prey_policy={tmp_path / 'prey'}"]
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 0, result.output

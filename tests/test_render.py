@@ -9,15 +9,14 @@ from click.testing import CliRunner
 from PIL import Image
 
 import envs
-from a3c2.checkpoint import save_checkpoint
 from a3c2.cli import main
 from a3c2.evaluation import evaluate
 from a3c2.config import config_from_preset
 from a3c2.episode_drawing import draw_frame
 from a3c2.episode_render import record_episode
-from a3c2.team_builder import EnvShape, build_team
-from a3c2.run_dir import CHECKPOINT_DIR, CONFIG_FILE, load_run
+from a3c2.run_dir import load_run
 from a3c2.trained_team import team_from_run
+from tests.run_fixtures import untrained_run
 
 # Short episodes for every environment: the step limits are the environments' own arguments.
 SHORT = {
@@ -37,13 +36,8 @@ def make_run(root, env, overrides=None, **env_kwargs):
     """A run directory as training leaves it (config.json, checkpoint/), holding an untrained team."""
     cfg = config_from_preset(env, {"model.comm_channels": 3, **(overrides or {})})
     cfg.env.kwargs.update(env_kwargs)
-    team = build_team(cfg, EnvShape.probe(cfg), seed=0)
-    run = root / env
-    run.mkdir()
-    (run / CONFIG_FILE).write_text(cfg.to_json())
-    tensors = {f"params/{g}/{n}": a for g, named in team.param_arrays().items() for n, a in named.items()}
-    save_checkpoint(run / CHECKPOINT_DIR, tensors, {"env": env, "version": 0})
-    return run
+    untrained_run(root / env, cfg)
+    return root / env
 
 
 def loaded_team(run):

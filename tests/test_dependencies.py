@@ -1,4 +1,4 @@
-"""The install contract: every dependency has a tested range and constraints.txt sits inside it."""
+"""The install contract: every dependency has a tested range and the constraints files sit inside it."""
 
 from __future__ import annotations
 
@@ -18,8 +18,10 @@ def requirements() -> list[Requirement]:
 
 
 def constraints() -> dict[str, Version]:
+    """The pins of constraints.txt and of constraints-baselines.txt (the baselines extra's own)."""
     pins = {}
-    for line in (ROOT / "constraints.txt").read_text().splitlines():
+    text = (ROOT / "constraints.txt").read_text() + "\n" + (ROOT / "constraints-baselines.txt").read_text()
+    for line in text.splitlines():
         line = line.split("#")[0].strip()
         if line:
             name, _, version = line.partition("==")

@@ -1,0 +1,106 @@
+"""Our environments as a BenchMARL task: a ``TaskClass`` whose env is TorchRL's PettingZoo wrapper
+around ``FixedTeamEnv(envs.make(name, **kwargs))``.
+
+BenchMARL's documented route for a new environment is a ``TaskClass`` subclass handed to
+``Experiment`` (built with its config, so no YAML file is needed). The env is not vectorized:
+BenchMARL runs ``n_envs_per_worker`` copies in a TorchRL ``SerialEnv`` in this process, which is
+what lets the copies report finished episodes to ``sink`` directly. The k-th env built for a run
+with seed s is reset first with seed s + k and then continues its own generator, as copy k of
+a3c2's vectorized env does. Agents are grouped by their role (``envs.contract.roles``), as a3c2
+shares networks: hidden-reward has one group "agent", speaker-listener "speaker" and "listener",
+mpe-tag-duel "adversary" and "prey".
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Callable
+
+from benchmarl.environments.common import TaskClass
+from torchrl.data import Composite
+from torchrl.envs import EnvBase, PettingZooWrapper
+
+import envs
+from envs import contract
+
+from .fixed_team import EpisodeSink, FixedTeamEnv
+
+# Environments whose team changes during an episode: padded to the full team (fixed_team.py).
+VARYING_TEAMS = {"traffic"}
+# The longest evaluation rollout BenchMARL may ask for (evaluation is off in our configuration).
+MAX_EVAL_STEPS = 10_000
+
+
+class A3C2EnvTask(TaskClass):
+    """``name``: an ``envs`` name; ``config``: {"kwargs": its constructor arguments}."""
+
+    def __init__(self, name: str, config: dict):
+        super().__init__(name, config)
+        self.sink = EpisodeSink()
+
+    def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None,
+                    device) -> Callable[[], EnvBase]:
+        kwargs = dict(self.config.get("kwargs", {}))
+        pad_team = self.name in VARYING_TEAMS
+        copies = itertools.count()
+
+        def make() -> EnvBase:
+            k = next(copies)
+            env = FixedTeamEnv(envs.make(self.name, **kwargs), pad_team=pad_team,
+                               continuous_actions=continuous_actions, sink=self.sink)
+            return PettingZooWrapper(env, return_state=True, categorical_actions=True, group_map=_role_groups(env),
+                                     seed=None if seed is None else seed + k, device=device)
+
+        return make
+
+    def supports_continuous_actions(self) -> bool:
+        return True  # through FixedTeamEnv's argmax relaxation, for MADDPG and IDDPG
+
+    def supports_discrete_actions(self) -> bool:
+        return True
+
+    def max_steps(self, env: EnvBase) -> int:
+        return MAX_EVAL_STEPS
+
+    def has_render(self, env: EnvBase) -> bool:
+        return False
+
+    def group_map(self, env: EnvBase) -> dict[str, list[str]]:
+        return env.group_map
+
+    def observation_spec(self, env: EnvBase) -> Composite:
+        return _group_entries(env, "observation")
+
+    def action_mask_spec(self, env: EnvBase) -> Composite | None:
+        spec = _group_entries(env, "action_mask")
+        return None if spec.is_empty() else spec
+
+    def info_spec(self, env: EnvBase) -> Composite | None:
+        return None  # episode metrics reach the metrics line through ``sink``, not infos
+
+    def state_spec(self, env: EnvBase) -> Composite | None:
+        return Composite({"state": env.observation_spec["state"].clone()})
+
+    def action_spec(self, env: EnvBase) -> Composite:
+        return env.full_action_spec
+
+    @staticmethod
+    def env_name() -> str:
+        return "a3c2"
+
+
+def _role_groups(env) -> dict[str, list[str]]:
+    groups: dict[str, list[str]] = {}
+    for agent, role in zip(env.possible_agents, contract.roles(env.env, len(env.possible_agents))):
+        groups.setdefault(role, []).append(agent)
+    return groups
+
+
+def _group_entries(env: EnvBase, key: str) -> Composite:
+    """``key`` of every group that has it, each under its group, as the env's spec holds it."""
+    spec = Composite()
+    for group in env.group_map:
+        group_spec = env.observation_spec[group]
+        if key in group_spec.keys():
+            spec[group] = Composite({key: group_spec[key].clone()}, shape=group_spec.shape)
+    return spec

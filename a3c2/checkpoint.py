@@ -39,7 +39,6 @@ import safetensors.numpy
 
 TENSOR_FILE = "model.safetensors"
 ALT_TENSOR_FILE = "model.alt.safetensors"
-TENSOR_FILES = (TENSOR_FILE, ALT_TENSOR_FILE)
 META_FILE = "meta.json"
 FORMAT = "a3c2-checkpoint"
 FORMAT_VERSION = 1
@@ -64,7 +63,8 @@ def save_checkpoint(directory: str | os.PathLike, tensors: Mapping[str, np.ndarr
     # allow_nan: a counter such as "mean return" is NaN before the first episode; Python's json
     # writes and reads it back exactly, and a checkpoint must not fail over it.
     meta_text = json.dumps(document, indent=2, sort_keys=True, allow_nan=True, default=_numpy_scalar)
-    _remove_stale_temp_files(directory)
+    for stale in directory.glob(f"{_TEMP_PREFIX}*"):  # left by a save that crashed; only ours are touched
+        stale.unlink(missing_ok=True)
     _write_atomically(directory / target, data)
     _write_atomically(directory / META_FILE, meta_text.encode())
 
@@ -76,7 +76,7 @@ def load_checkpoint(directory: str | os.PathLike) -> tuple[dict[str, np.ndarray]
     for _ in range(_LOAD_ATTEMPTS):
         record = document["tensors"]
         data = _read_bytes(directory / record["file"])
-        if _matches(data, record):
+        if len(data) == record["bytes"] and hashlib.sha256(data).hexdigest() == record["sha256"]:
             return _parse_tensors(directory, data, record), document["meta"]
         # Saves running beside us (two of them while we read) may have rewritten the file this
         # meta.json named; the meta.json of now names a whole file again.
@@ -95,12 +95,12 @@ def _parse_tensors(directory: Path, data: bytes, record: Mapping[str, Any]) -> d
         tensors = safetensors.numpy.load(data)
     except Exception as error:  # the hash matched, so this is a file we wrote badly
         raise CheckpointError(f"{directory / record['file']} is not valid safetensors: {error}") from None
-    _check_shapes(directory, tensors, record["shapes"])
+    shapes = record["shapes"]
+    found = {name: {"dtype": a.dtype.name, "shape": list(a.shape)} for name, a in tensors.items()}
+    if found != dict(shapes):
+        differing = sorted(set(found) ^ set(shapes)) or sorted(n for n in found if found[n] != shapes[n])
+        raise CheckpointError(f"{directory}: tensors do not match the shapes in {META_FILE} (first: {differing[0]})")
     return tensors
-
-
-def _matches(data: bytes, record: Mapping[str, Any]) -> bool:
-    return len(data) == record["bytes"] and hashlib.sha256(data).hexdigest() == record["sha256"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -149,21 +149,11 @@ def _write_atomically(path: Path, data: bytes) -> None:
     except BaseException:
         Path(temp).unlink(missing_ok=True)
         raise
-    _fsync_directory(path.parent)  # make the rename itself durable
-
-
-def _fsync_directory(directory: Path) -> None:
-    fd = os.open(directory, os.O_RDONLY)
+    fd = os.open(path.parent, os.O_RDONLY)  # fsync the directory: make the rename itself durable
     try:
         os.fsync(fd)
     finally:
         os.close(fd)
-
-
-def _remove_stale_temp_files(directory: Path) -> None:
-    # Left by a save that crashed; only files with our own prefix are touched.
-    for stale in directory.glob(f"{_TEMP_PREFIX}*"):
-        stale.unlink(missing_ok=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -197,10 +187,3 @@ def _read_meta_document(path: Path) -> dict[str, Any]:
     if Path(record["file"]).name != record["file"] or "meta" not in document:
         raise CheckpointError(f"{path} names a tensor file outside its directory, or lacks meta")
     return document
-
-
-def _check_shapes(directory: Path, tensors: Mapping[str, np.ndarray], shapes: Mapping[str, Any]) -> None:
-    found = {name: {"dtype": a.dtype.name, "shape": list(a.shape)} for name, a in tensors.items()}
-    if found != dict(shapes):
-        differing = sorted(set(found) ^ set(shapes)) or sorted(n for n in found if found[n] != shapes[n])
-        raise CheckpointError(f"{directory}: tensors do not match the shapes in {META_FILE} (first: {differing[0]})")

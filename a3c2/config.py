@@ -90,6 +90,9 @@ class TrainConfig:
     """discount factor"""
     lr: float = 1e-4
     """Adam learning rate eta (default betas)"""
+    lr_schedule: Literal["constant", "linear"] = "constant"
+    """constant; or linear: the learning rate falls with the run's env steps, to 0 at max_steps,
+    so the last updates settle the policy instead of moving it as much as the first"""
     entropy_beta: float = 0.01
     """entropy weight beta"""
     value_coef: float = 0.5
@@ -172,13 +175,8 @@ class Config:
     @classmethod
     def from_dict(cls, data: dict) -> "Config":
         try:
-            return cls(
-                preset=data["preset"],
-                env=EnvConfig(**data["env"]),
-                model=ModelConfig(**data["model"]),
-                channel=ChannelConfig(**data["channel"]),
-                train=TrainConfig(**data["train"]),
-            )
+            sections = {"env": EnvConfig, **SECTIONS}
+            return cls(preset=data["preset"], **{name: section(**data[name]) for name, section in sections.items()})
         except (KeyError, TypeError) as e:
             raise ConfigError(f"not a valid a3c2 config: {e}") from None
 
@@ -265,24 +263,35 @@ def _of_type(value, want: type) -> bool:
     return isinstance(value, want)
 
 
-def config_from_file(path: Path) -> Config:
-    """The config in ``path``, not yet checked: a run's config.json (``Config.to_json``), or a TOML
-    file holding one table in the form of a presets.toml row (bare keys: the table named after the
-    file). Its values are of the declared types; an error names the file."""
-    return deployment_from_file(path)[0]
-
-
 def deployment_json(cfg: Config, deploy: DeployConfig) -> str:
     """A deployed run as one file: the run's config with its deploy options as the ``deploy`` table."""
     return json.dumps({**cfg.to_dict(), "deploy": dataclasses.asdict(deploy)}, indent=2, sort_keys=True)
 
 
 def deployment_from_file(path: Path) -> tuple[Config, DeployConfig]:
-    """The config of ``config_from_file`` and the file's deploy options (``deployment_json``'s
-    ``deploy`` table; none: the defaults)."""
-    data, is_json = _document(path)
+    """The config in ``path``, not yet checked, and its deploy options: a run's config.json
+    (``Config.to_json``, or ``deployment_json`` with its ``deploy`` table; none: the defaults), or a
+    TOML file holding one table in the form of a presets.toml row (bare keys: the table named after
+    the file). JSON is told by the suffix or the first character (no TOML document starts with "{").
+    Its values are of the declared types; an error names the file."""
     try:
-        deploy = _deploy_table(data.pop("deploy", {}))
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"--config {path}: {getattr(e, 'strerror', None) or e}") from None
+    is_json = path.suffix == ".json" or text.lstrip().startswith("{")
+    try:
+        data = json.loads(text) if is_json else tomllib.loads(text)
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"--config {path} is not a run's config.json: {e}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"--config {path} is neither a run's config.json nor a TOML preset row: {e}") from None
+    data = data if isinstance(data, dict) else {}
+    try:
+        try:
+            deploy = DeployConfig(**data.pop("deploy", {}))
+        except TypeError as e:
+            raise ConfigError(f"not a deployed run's deploy table: {e}") from None
+        check_types(deploy, "deploy.")
         cfg = Config.from_dict(data) if is_json else config_from_row(*_named_row(path, data))
         for section in SECTIONS:
             check_types(getattr(cfg, section), f"{section}.")
@@ -291,32 +300,9 @@ def deployment_from_file(path: Path) -> tuple[Config, DeployConfig]:
         raise ConfigError(f"--config {path}: {e}") from None
 
 
-def _document(path: Path) -> tuple[dict, bool]:
-    """The parsed file and whether it is JSON: by its suffix or its first character (no TOML
-    document starts with "{")."""
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"--config {path}: {getattr(e, 'strerror', None) or e}") from None
-    if path.suffix == ".json" or text.lstrip().startswith("{"):
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise ConfigError(f"--config {path} is not a run's config.json: {e}") from None
-        return (data, True) if isinstance(data, dict) else ({}, True)
-    try:
-        return tomllib.loads(text), False
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"--config {path} is neither a run's config.json nor a TOML preset row: {e}") from None
-
-
-def _deploy_table(table) -> DeployConfig:
-    try:
-        deploy = DeployConfig(**table)
-    except TypeError as e:
-        raise ConfigError(f"not a deployed run's deploy table: {e}") from None
-    check_types(deploy, "deploy.")
-    return deploy
+def config_from_file(path: Path) -> Config:
+    """The config of ``deployment_from_file``, without its deploy options."""
+    return deployment_from_file(path)[0]
 
 
 def _named_row(path: Path, data: dict) -> tuple[str, dict]:
@@ -329,8 +315,7 @@ def _named_row(path: Path, data: dict) -> tuple[str, dict]:
 
 
 def load_presets() -> dict[str, dict]:
-    text = (Path(__file__).parent / "presets.toml").read_text()
-    return tomllib.loads(text)
+    return tomllib.loads((Path(__file__).parent / "presets.toml").read_text())
 
 
 # The row that configures an environment given by --env without a preset: values that learn

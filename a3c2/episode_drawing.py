@@ -140,10 +140,7 @@ def draw_traffic(ax, world, messages) -> None:
 def _car_faces(driving: np.ndarray, messages) -> np.ndarray:
     """RGBA per car: its message's first channel while it drives (a waiting car sends nothing)."""
     faces = np.tile(np.array([0.8, 0.8, 0.8, 0.6]), (len(driving), 1))
-    if messages is not None:
-        faces[driving] = MESSAGE_COLOURS(MESSAGE_RANGE(messages[driving, 0]))
-    else:
-        faces[driving] = (1.0, 1.0, 1.0, 1.0)
+    faces[driving] = (1.0, 1.0, 1.0, 1.0) if messages is None else MESSAGE_COLOURS(MESSAGE_RANGE(messages[driving, 0]))
     return faces
 
 

@@ -70,25 +70,15 @@ class StateAfterStep:
         return result
 
 
-def native_core(vec):
-    core = getattr(vec, "core", None)
-    if core is None:
-        raise NoDrawerError(f"{vec.name} runs on the mpe2 backend here, whose state render cannot read; "
-                            "render needs the native backend")
-    return core
-
-
-def team_reward(rewards: np.ndarray, shared: bool) -> float:
-    """One step's team reward from per-agent rewards [J], counted as the VecEnv's episode record does."""
-    return float(rewards.max() if shared else rewards.sum())
-
-
 def record_episode(cfg: Config, team: Team, seed: int, greedy: bool = True, max_steps: int | None = None) -> Episode:
     """Run the team for one episode (or ``max_steps`` steps) and keep every frame."""
     drawer_for(cfg.env.name)
     vec = envs.make_vec(cfg.env.name, 1, seed=seed, **cfg.env.kwargs)
     try:
-        core = native_core(vec)
+        core = getattr(vec, "core", None)
+        if core is None:
+            raise NoDrawerError(f"{vec.name} runs on the mpe2 backend here, whose state render cannot read; "
+                                "render needs the native backend")
         after = StateAfterStep(core)
         collector = RolloutCollector(cfg, team, vec, seed, greedy=greedy)
         frames: list[Frame] = []
@@ -100,17 +90,15 @@ def record_episode(cfg: Config, team: Team, seed: int, greedy: bool = True, max_
             # this acts exactly as eval's longer rollouts do.
             ro = collector.collect(1, on_step=lambda view: seen.append((view, core.copied())))
             (view, world), = seen
-            frames.append(Frame(len(frames), world, view.obs[0].copy(), _sent(view), total))
-            total += team_reward(ro.rewards[0, 0].numpy(), vec.shared_reward)
+            sent = view.messages[0].copy() if view.messages.shape[-1] else None
+            frames.append(Frame(len(frames), world, view.obs[0].copy(), sent, total))
+            rewards = ro.rewards[0, 0].numpy()  # [J]: the team's is counted as the VecEnv's episode record does
+            total += float(rewards.max() if vec.shared_reward else rewards.sum())
             record = ro.episodes[0] if ro.episodes else None
         final = Frame(len(frames), after.world, None, None, total, last=True)
         return Episode(cfg.env.name, list(vec.agent_names), cfg.model.comm_channels, frames, final, record)
     finally:
         vec.close()
-
-
-def _sent(view: StepView) -> np.ndarray | None:
-    return view.messages[0].copy() if view.messages.shape[-1] else None
 
 
 def write_gif(episode: Episode, out: Path, fps: float) -> int:
@@ -149,9 +137,6 @@ def write_png(episode: Episode, out: Path) -> int:
     finally:
         plt.close(fig)
     return len(chosen)
-
-
-FORMATS = (".gif", ".png")
 
 
 def _pyplot():

@@ -56,76 +56,41 @@ class RunKeys:
     def __init__(self, run: str):
         self.run = validate_name(run, "run name")
         self.prefix = f"{ROOT}/{self.run}"
+        # Parameter server queryables
+        self.ps_update = self._key("ps", "update")
+        self.ps_params = self._key("ps", "params")
+        self.ps_status = self._key("ps", "status")
+        # Statistics, membership (liveliness tokens), distributed execution, control: the keys
+        # that hold a name are the methods below; these are their wildcards and the fixed ones.
+        self.stats_all = self._key("stats", "**")
+        self.alive_ps = self._key("alive", "ps")
+        self.alive_workers = self._key("alive", "worker", "*")
+        self.alive_world = self._key("alive", "world")
+        self.alive_agents = self._key("alive", "agent", "*")
+        self.deploy_act_all = self._key("deploy", "act", "*")
+        self.deploy_msg_all = self._key("deploy", "msg", "*")
+        self.ctl_stop = self._key("ctl", "stop")
 
     def _key(self, *chunks: str) -> str:
         return "/".join((self.prefix, *chunks))
 
-    # Parameter server queryables
-    @property
-    def ps_update(self) -> str:
-        return self._key("ps", "update")
-
-    @property
-    def ps_params(self) -> str:
-        return self._key("ps", "params")
-
-    @property
-    def ps_status(self) -> str:
-        return self._key("ps", "status")
-
-    # Statistics
     def stats(self, worker: str | int) -> str:
         return self._key("stats", validate_name(worker, "worker id"))
-
-    @property
-    def stats_all(self) -> str:
-        return self._key("stats", "**")
-
-    # Membership (liveliness tokens)
-    @property
-    def alive_ps(self) -> str:
-        return self._key("alive", "ps")
 
     def alive_worker(self, worker: str | int) -> str:
         return self._key("alive", "worker", validate_name(worker, "worker id"))
 
-    @property
-    def alive_workers(self) -> str:
-        return self._key("alive", "worker", "*")
-
-    @property
-    def alive_world(self) -> str:
-        return self._key("alive", "world")
-
     def alive_agent(self, agent: str) -> str:
         return self._key("alive", "agent", validate_name(agent, "agent name"))
 
-    @property
-    def alive_agents(self) -> str:
-        return self._key("alive", "agent", "*")
-
-    # Distributed execution
     def deploy_obs(self, agent: str) -> str:
         return self._key("deploy", "obs", validate_name(agent, "agent name"))
 
     def deploy_act(self, agent: str) -> str:
         return self._key("deploy", "act", validate_name(agent, "agent name"))
 
-    @property
-    def deploy_act_all(self) -> str:
-        return self._key("deploy", "act", "*")
-
     def deploy_msg(self, agent: str) -> str:
         return self._key("deploy", "msg", validate_name(agent, "agent name"))
-
-    @property
-    def deploy_msg_all(self) -> str:
-        return self._key("deploy", "msg", "*")
-
-    # Control
-    @property
-    def ctl_stop(self) -> str:
-        return self._key("ctl", "stop")
 
     # Reading names back out of keys seen in samples and liveliness events
     def worker_of(self, key: str) -> str:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 X_AXES = {"env_steps": "environment steps", "episodes": "episodes", "time": "wall time (s)"}
+SHORT_NAMES = {"model.comm_channels": "CC"}  # in a label; any other field is the last part of its name
 
 
 class CurveError(ValueError):
@@ -85,18 +86,11 @@ def group_runs(runs: list[Run], labels: list[str] | None = None) -> list[Group]:
     for run in runs:
         groups.setdefault(_without_seed(run.config), Group(label="")).runs.append(run)
     result = list(groups.values())
-    if labels:
-        if len(labels) != len(result):
-            raise CurveError(f"{len(labels)} --label for {len(result)} curves (runs that differ only by seed "
-                             "are one curve)")
-        for group, label in zip(result, labels):
-            group.label = label
-    else:
-        for group, label in zip(result, _distinguishing_labels([g.runs[0].config for g in result])):
-            group.label = label
-    for group in result:
-        if len(group.runs) > 1:
-            group.label += f" ({len(group.runs)} seeds)"
+    if labels and len(labels) != len(result):
+        raise CurveError(f"{len(labels)} --label for {len(result)} curves (runs that differ only by seed "
+                         "are one curve)")
+    for group, label in zip(result, labels or _distinguishing_labels([g.runs[0].config for g in result])):
+        group.label = label + (f" ({len(group.runs)} seeds)" if len(group.runs) > 1 else "")
     return result
 
 
@@ -117,13 +111,9 @@ def _distinguishing_labels(configs: list[dict]) -> list[str]:
     differing = [k for k in keys if len({json.dumps(f.get(k)) for f in flats}) > 1 and k != "preset"]
     labels = []
     for config, flat in zip(configs, flats):
-        parts = [f"{_short(k)}={flat.get(k)}" for k in differing]
+        parts = [f"{SHORT_NAMES.get(k, k.split('.')[-1])}={flat.get(k)}" for k in differing]
         labels.append(" ".join([config.get("preset", "run")] + parts))
     return labels
-
-
-def _short(key: str) -> str:
-    return {"model.comm_channels": "CC"}.get(key, key.split(".")[-1])
 
 
 def plot_groups(groups: list[Group], x: str, metric: str, out: Path, title: str | None = None,

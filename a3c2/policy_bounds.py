@@ -57,12 +57,6 @@ def scripted_policy(vec: envs.VecEnv) -> Policy:
     return lambda vec: team(core)
 
 
-def make_policy(vec: envs.VecEnv, policy: str, seed: int) -> Policy:
-    if policy == "random":
-        return random_policy(vec, seed)
-    return oracle_policy(vec) if policy == "oracle" else scripted_policy(vec)
-
-
 def run_episodes(vec: envs.VecEnv, act: Policy, episodes: int) -> list[dict]:
     """The records of ``episodes`` episodes of ``act`` on ``vec``; every copy contributes equally."""
     per_copy = -(-episodes // vec.num_envs)
@@ -85,7 +79,10 @@ def policy_episodes(name: str, policy: str, episodes: int, seed: int = 0, num_en
         raise ValueError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
     vec = envs.make_vec(name, min(num_envs, episodes), seed=seed, backend=backend, **kwargs)
     try:
-        act = make_policy(vec, policy, seed)
+        if policy == "random":
+            act = random_policy(vec, seed)
+        else:
+            act = oracle_policy(vec) if policy == "oracle" else scripted_policy(vec)
         return run_episodes(vec, act, episodes)
     finally:
         vec.close()

@@ -24,7 +24,6 @@ from a3c2.config import Config, ConfigError
 
 CONFIG_FILE = "config.json"
 CHECKPOINT_DIR = "checkpoint"
-METRICS_FILE = "metrics.jsonl"
 
 
 def require_new(out: Path, advice: str = "choose a new --out directory") -> None:
@@ -64,10 +63,6 @@ def read_checkpoint(run_dir: Path) -> tuple[dict[str, np.ndarray], dict]:
         return load_checkpoint(Path(run_dir) / CHECKPOINT_DIR)
     except CheckpointError as e:
         raise ConfigError(str(e)) from None
-
-
-def has_checkpoint(run_dir: Path) -> bool:
-    return (Path(run_dir) / CHECKPOINT_DIR).is_dir()
 
 
 def params_from_tensors(tensors: dict) -> dict[str, dict]:

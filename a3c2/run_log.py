@@ -26,16 +26,14 @@ class RunLog:
         self.out_dir = out_dir
         self.on_line = on_line
         self.env_steps, self.agent_steps, self.episodes = env_steps, agent_steps, episodes
-        self.messages_attempted = 0
-        self.messages_lost = 0
+        self.messages_attempted = self.messages_lost = 0
         self._lock = threading.Lock()
         self._window = EpisodeStats()
         self._losses: list[dict] = []
         self._t0 = time.monotonic()
         self._last_t, self._last_steps, self._last_agent_steps = self._t0, env_steps, agent_steps
         self.last_line: dict = {}
-        self._jsonl = None
-        self._tb = None
+        self._jsonl = self._tb = None
         if out_dir is not None:
             out_dir.mkdir(parents=True, exist_ok=True)
             self._jsonl = open(out_dir / "metrics.jsonl", "a", buffering=1)
@@ -53,6 +51,10 @@ class RunLog:
             self._window = self._window.merge(report.episodes)
             if report.losses:
                 self._losses.append(report.losses)
+
+    def counters(self) -> dict:
+        """The run's totals that a checkpoint keeps, so a resumed run counts on from them."""
+        return {"env_steps": self.env_steps, "agent_steps": self.agent_steps, "episodes": self.episodes}
 
     def flush(self, extra: dict | None = None) -> dict:
         """Write one metrics line (and TensorBoard scalars) for the interval since the last one."""

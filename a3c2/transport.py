@@ -7,6 +7,7 @@ the endpoint probe, consolidation NONE, cleaned error lines): docs/ZENOH.md.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import re
@@ -32,25 +33,14 @@ class TransportError(Exception):
 # ---------------------------------------------------------------------------------------------
 # Logging and configuration
 
-_logging_started = False
-
-
+@functools.cache
 def init_logging() -> None:
     """Zenoh logs at error level unless RUST_LOG says otherwise. Safe to call repeatedly."""
-    global _logging_started
-    if not _logging_started:
-        zenoh.init_log_from_env_or("error")
-        _logging_started = True
+    zenoh.init_log_from_env_or("error")
 
 
-def session_config(
-    connect: Iterable[str] = (),
-    listen: Iterable[str] = (),
-    config_file: str | None = None,
-    mode: str | None = None,
-    *,
-    connect_timeout_s: float | None = None,
-) -> zenoh.Config:
+def session_config(connect: Iterable[str] = (), listen: Iterable[str] = (), config_file: str | None = None,
+                   mode: str | None = None, *, connect_timeout_s: float | None = None) -> zenoh.Config:
     """A Zenoh config: the file if given (else Zenoh's defaults), then the flags on top.
 
     Explicit endpoints turn multicast scouting off, so a session talks to exactly the endpoints
@@ -74,7 +64,11 @@ def session_config(
     if connect or listen:
         _insert(config, "scouting/multicast/enabled", False)
     if connect_timeout_s is not None:
-        _set_connect_timeout(config, connect_timeout_s)
+        if connect_timeout_s <= 0:
+            raise TransportError(f"connect timeout must be positive, got {connect_timeout_s}")
+        _insert(config, "connect/timeout_ms", int(connect_timeout_s * 1000))
+        _insert(config, "connect/exit_on_failure", True)
+        _insert(config, "connect/retry", {"period_init_ms": _RETRY_FIRST_MS, "period_max_ms": 1000, "period_increase_factor": 2})
     return config
 
 
@@ -87,14 +81,6 @@ def _base_config(config_file: str | None) -> zenoh.Config:
         return zenoh.Config.from_file(config_file)
     except zenoh.ZError as error:
         raise TransportError(f"Zenoh config file {config_file} is invalid: {clean_zenoh_message(error)}") from None
-
-
-def _set_connect_timeout(config: zenoh.Config, seconds: float) -> None:
-    if seconds <= 0:
-        raise TransportError(f"connect timeout must be positive, got {seconds}")
-    _insert(config, "connect/timeout_ms", int(seconds * 1000))
-    _insert(config, "connect/exit_on_failure", True)
-    _insert(config, "connect/retry", {"period_init_ms": _RETRY_FIRST_MS, "period_max_ms": 1000, "period_increase_factor": 2})
 
 
 def _insert(config: zenoh.Config, key: str, value) -> None:
@@ -135,14 +121,8 @@ def clean_zenoh_message(error: BaseException) -> str:
 # Sessions
 
 
-def open_session(
-    connect: Iterable[str] = (),
-    listen: Iterable[str] = (),
-    config_file: str | None = None,
-    mode: str | None = None,
-    *,
-    connect_timeout_s: float | None = None,
-) -> zenoh.Session:
+def open_session(connect: Iterable[str] = (), listen: Iterable[str] = (), config_file: str | None = None,
+                 mode: str | None = None, *, connect_timeout_s: float | None = None) -> zenoh.Session:
     """An open session (close it, or use ``with``), or a TransportError saying why not.
 
     A probe that finds a listener after Zenoh failed to connect may only have met a server that

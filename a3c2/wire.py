@@ -49,7 +49,9 @@ class WireError(Exception):
 def encode_array(array: np.ndarray) -> dict[str, Any]:
     """The wire map of one array; the bytes are a view of the array when it is contiguous."""
     array = np.asarray(array)
-    name = _wire_dtype_name(array.dtype)
+    name = array.dtype.name
+    if name not in ALLOWED_DTYPES:
+        raise ValueError(f"dtype {name} cannot travel on the wire (allowed: {sorted(ALLOWED_DTYPES)})")
     # Not np.ascontiguousarray: it turns a 0-d array into shape (1,).
     array = np.require(array, dtype=ALLOWED_DTYPES[name], requirements="C")
     # A memoryview lets msgpack copy the bytes once, straight into its output buffer.
@@ -63,8 +65,11 @@ def decode_array(obj: Any) -> np.ndarray:
     dtype = ALLOWED_DTYPES.get(obj["dtype"]) if isinstance(obj["dtype"], str) else None
     if dtype is None:
         raise WireError("bad_array", f"dtype {obj['dtype']!r} is not one of {sorted(ALLOWED_DTYPES)}")
-    shape = _checked_shape(obj["shape"])
-    data = obj["data"]
+    shape = obj["shape"]
+    # bool is an int subclass in Python; a shape of True is a malformed payload, not 1.
+    if not isinstance(shape, list) or not all(type(d) is int and d >= 0 for d in shape):
+        raise WireError("bad_array", f"shape must be a list of non-negative ints, got {shape!r}")
+    shape, data = tuple(shape), obj["data"]
     if not isinstance(data, bytes):
         raise WireError("bad_array", "array data must be raw bytes (msgpack bin)")
     expected = math.prod(shape) * dtype.itemsize
@@ -74,20 +79,6 @@ def decode_array(obj: Any) -> np.ndarray:
         # Bytes other than 0/1 in a bool array give numpy undefined behaviour.
         raise WireError("bad_array", "bool array bytes must be 0 or 1")
     return np.frombuffer(data, dtype=dtype).reshape(shape)
-
-
-def _wire_dtype_name(dtype: np.dtype) -> str:
-    name = np.dtype(dtype).name
-    if name not in ALLOWED_DTYPES:
-        raise ValueError(f"dtype {name} cannot travel on the wire (allowed: {sorted(ALLOWED_DTYPES)})")
-    return name
-
-
-def _checked_shape(shape: Any) -> tuple[int, ...]:
-    # bool is an int subclass in Python; a shape of True is a malformed payload, not 1.
-    if not isinstance(shape, list) or not all(type(d) is int and d >= 0 for d in shape):
-        raise WireError("bad_array", f"shape must be a list of non-negative ints, got {shape!r}")
-    return tuple(shape)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -177,9 +168,6 @@ class GroupLayout:
             offset += size
         return cls(tuple(slots), offset)
 
-    def shapes(self) -> dict[str, tuple[int, ...]]:
-        return {slot.name: slot.shape for slot in self.slots}
-
 
 def flatten_group(tensors: Mapping[str, np.ndarray], layout: GroupLayout | None = None) -> tuple[np.ndarray, GroupLayout]:
     """One contiguous float32 buffer holding every tensor of a group, and its layout."""
@@ -240,17 +228,6 @@ def decode_message(data: bytes, expected_kind: str | None, expected_run: str, ma
     run and kind, in that order. ``expected_kind=None`` accepts any kind."""
     if len(data) > max_bytes:
         raise WireError("too_large", f"{len(data)} bytes is over the limit of {max_bytes}")
-    message = _unpack_map(data)
-    if message["schema"] != SCHEMA_VERSION:
-        raise WireError("schema", f"schema version {message['schema']!r}, this build speaks {SCHEMA_VERSION}")
-    if message["run"] != expected_run:
-        raise WireError("wrong_run", f"message is for run {message['run']!r}, not {expected_run!r}")
-    if expected_kind is not None and message["kind"] != expected_kind:
-        raise WireError("wrong_kind", f"message kind {message['kind']!r}, expected {expected_kind!r}")
-    return message
-
-
-def _unpack_map(data: bytes) -> dict[str, Any]:
     try:
         # raw=False: strings are str; strict_map_key: keys must be str/bytes, never a nested map.
         message = msgpack.unpackb(data, raw=False, strict_map_key=True, use_list=True)
@@ -260,6 +237,12 @@ def _unpack_map(data: bytes) -> dict[str, Any]:
         raise WireError("malformed", f"message must be a map, got {type(message).__name__}")
     if type(message.get("schema")) is not int or not all(isinstance(message.get(f), str) for f in ("kind", "run")):
         raise WireError("malformed", "message lacks an int schema and str kind and run")
+    if message["schema"] != SCHEMA_VERSION:
+        raise WireError("schema", f"schema version {message['schema']!r}, this build speaks {SCHEMA_VERSION}")
+    if message["run"] != expected_run:
+        raise WireError("wrong_run", f"message is for run {message['run']!r}, not {expected_run!r}")
+    if expected_kind is not None and message["kind"] != expected_kind:
+        raise WireError("wrong_kind", f"message kind {message['kind']!r}, expected {expected_kind!r}")
     return message
 
 

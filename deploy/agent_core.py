@@ -12,7 +12,7 @@ computes its own message for step t and picks an action (greedy, or sampled as t
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import torch
@@ -20,7 +20,7 @@ import torch
 from a3c2.channel import Channel, draw, topology_mask
 from a3c2.config import Config
 from a3c2.rollout import sample_actions
-from deploy.messages import Message, Observation, Report
+from deploy.messages import FAULTS, Message, Observation, Report
 from deploy.team_layout import TeamLayout
 from deploy.policy import AgentPolicy
 
@@ -42,9 +42,6 @@ class ChannelCounters:
     malformed_obs: int = 0
     steps: int = 0
     parts_ended: int = 0  # end notices seen (a newer observation may replace one: newest wins)
-
-    def as_dict(self) -> dict:
-        return dict(self.__dict__)
 
 
 @dataclass
@@ -112,11 +109,10 @@ class AgentCore:
         return action, message[0].numpy()
 
     def faults(self) -> dict:
-        c = self.cfg.channel
-        return {"p_loss": float(c.p_loss), "noise": float(c.noise), "p_jumble": float(c.p_jumble)}
+        return {name: float(getattr(self.cfg.channel, name)) for name in FAULTS}
 
     def report(self) -> Report:
-        return Report(self.agent, self.counters.as_dict(), self.latency.array(), self.faults())
+        return Report(self.agent, asdict(self.counters), self.latency.array(), self.faults())
 
     def end_part(self) -> None:
         self.counters.parts_ended += 1

@@ -19,12 +19,9 @@ gets at most ``msg_wait_s`` more, and anything later is lost.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-
 import numpy as np
 import zenoh
 
-from a3c2.config import DeployConfig
 from a3c2.keys import RunKeys
 from a3c2.transport import open_session
 from a3c2.wire import WireError
@@ -32,6 +29,7 @@ from deploy.agent_core import AgentCore
 from deploy.inbox import Arrival, Inbox
 from deploy.messages import (Action, Message, Observation, Report, decode_msg, decode_observation,
                              encode_action, encode_msg, encode_report)
+from deploy.team_layout import NodeOptions
 
 POLL_S = 0.5  # how often an idle node looks at its stop and world flags
 
@@ -40,49 +38,34 @@ class NodeError(Exception):
     """A node that cannot take part (no world in time): one line for the CLI."""
 
 
-@dataclass
-class AgentNodeOptions:
-    run: str
-    connect: list[str] = field(default_factory=list)
-    listen: list[str] = field(default_factory=list)
-    config_file: str | None = None
-    mode: str | None = None
-    msg_wait_s: float = DeployConfig.msg_wait_s
-    start_timeout_s: float = DeployConfig.start_timeout_s
-    world_grace_s: float = DeployConfig.world_grace_s  # how long a world whose token went may take to come back
-
-
 class AgentNode:
-    def __init__(self, core: AgentCore, options: AgentNodeOptions):
+    def __init__(self, core: AgentCore, options: NodeOptions):
         self.core, self.opts = core, options
         self.team = core.team
         self.name = self.team.agents[core.agent]
         self.keys = RunKeys(options.run)
-        self.inbox: Inbox[Observation] = Inbox(self.name, options.run, self._observation, options.world_grace_s)
+        self.inbox: Inbox[Observation] = Inbox(self.name, options.run, self._observation, options.deploy.world_grace_s)
         self._decoded: dict[int, tuple[Arrival, Message | None]] = {}  # id(arrival) -> decoded
 
     def run(self) -> Report:
-        o = self.opts
-        with open_session(o.connect, o.listen, o.config_file, o.mode) as session:
+        o, wait = self.opts, self.opts.deploy
+        with open_session(o.connect, o.listen, o.config_file) as session:
             self._subscribers = self._subscribe(session)
             act_pub, msg_pub = self._publishers(session)
-            if not self.inbox.wait_for_world(o.start_timeout_s):
-                raise NodeError(f"agent {self.name}: no world node of run {o.run} within {o.start_timeout_s:g} s")
+            if not self.inbox.wait_for_world(wait.start_timeout_s):
+                raise NodeError(f"agent {self.name}: no world node of run {o.run} within {wait.start_timeout_s:g} s")
             token = session.liveliness().declare_token(self.keys.alive_agent(self.name))
             try:
                 self._loop(act_pub, msg_pub)
             finally:
-                report = self.report()
+                report = self.core.report()
                 act_pub.put(encode_report(o.run, self.team, report))
                 token.undeclare()
                 time.sleep(0.05)  # let the report leave before the session closes
         if self.inbox.world_lost and not self.inbox.stopped:
             raise NodeError(f"agent {self.name}: the world node of run {o.run} went away"
-                            + (f" and did not come back within {o.world_grace_s:g} s" if o.world_grace_s else ""))
+                            + (f" and did not come back within {wait.world_grace_s:g} s" if wait.world_grace_s else ""))
         return report
-
-    def report(self) -> Report:
-        return self.core.report()
 
     def _subscribe(self, session: zenoh.Session) -> list:
         k, inbox = self.keys, self.inbox
@@ -140,7 +123,7 @@ class AgentNode:
             m = self._usable(s, (*frozen.get(names[s], ()), *self.inbox.messages(names[s])), o)
             if m is not None:
                 received[s] = m
-        deadline = time.monotonic() + self.opts.msg_wait_s
+        deadline = time.monotonic() + self.opts.deploy.msg_wait_s
         while not self.inbox.done and time.monotonic() < deadline:
             seen = {s: self.inbox.messages(names[s]) for s in candidates if worth[s] and s not in received}
             waiting = {s: a for s, a in seen.items() if not self._passed(s, a, o)}

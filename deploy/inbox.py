@@ -81,9 +81,8 @@ class Inbox(Generic[Obs]):
             self._news.notify_all()
 
     def on_stop(self, sample) -> None:
-        if not is_stop(sample.payload.to_bytes(), self.run):
-            return
-        self.request_stop()
+        if is_stop(sample.payload.to_bytes(), self.run):
+            self.request_stop()
 
     def request_stop(self) -> None:
         """Stop from this process too (SIGTERM): the node leaves as on the run's stop."""

@@ -24,9 +24,9 @@ from pathlib import Path
 from a3c2.config import Config, DeployConfig, deployment_json
 from a3c2.transport import free_tcp_port, loopback_endpoint
 from deploy.summary import summarize
-from deploy.team_layout import layout_of, make_env
+from deploy.team_layout import NodeOptions, layout_of, make_env
 from deploy.world_core import WorldCore
-from deploy.world_node import WorldNode, WorldNodeOptions
+from deploy.world_node import WorldNode
 
 EXIT_GRACE_S = 10.0
 
@@ -44,24 +44,18 @@ class LaunchOptions(DeployConfig):
     settle_s: float = 0.5
 
 
-def fresh_run_name() -> str:
-    return f"deploy-{os.getpid()}-{uuid.uuid4().hex[:6]}"
-
-
 class Deployment:
     """``with Deployment(run_dir, cfg, options) as d: result = d.run()``; ``d.agent_pids`` names
     the agent processes (tests kill one)."""
 
     def __init__(self, run_dir: Path, cfg: Config, options: LaunchOptions):
         self.run_dir, self.cfg, self.opts = Path(run_dir), cfg, options
-        self.run_name = fresh_run_name()
+        self.run_name = f"deploy-{os.getpid()}-{uuid.uuid4().hex[:6]}"
         self.endpoint = loopback_endpoint(free_tcp_port())
         env = make_env(cfg)
         self.team = layout_of(env, cfg)
         self.core = WorldCore(env, self.team, options.seed, options.miss)
-        self.world = WorldNode(self.core, WorldNodeOptions(
-            run=self.run_name, listen=[self.endpoint], step_deadline_s=options.step_deadline_s,
-            settle_s=options.settle_s))
+        self.world = WorldNode(self.core, NodeOptions(run=self.run_name, listen=[self.endpoint], deploy=options))
         self.procs: dict[str, subprocess.Popen] = {}
         self._replaced: list[subprocess.Popen] = []
         # Agent logs, and the one file that gives every agent this config and these options: flags

@@ -41,30 +41,19 @@ class AgentPolicy:
         return self.nets.logits(obs, rc, hidden)
 
 
-def group_of(cfg: Config, shape: EnvShape, agent: int) -> GroupSpec:
+def policy_from_params(cfg: Config, shape: EnvShape, agent: int, params: dict) -> AgentPolicy:
+    """The agent's policy from parameter arrays by group: its group's actor and communication
+    tensors are copied in; one that is missing or of another shape is a ConfigError."""
     specs = group_specs(cfg, shape.num_agents, shape.roles, shape.obs_dims, shape.num_actions, shape.state_dim,
                         shape.graph_roles)
-    return next(s for s in specs if agent in s.agents)
-
-
-def acting_networks(cfg: Config, spec: GroupSpec) -> GroupNets:
-    return GroupNets(spec, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru, with_critic=False)
-
-
-def load_acting_params(nets: GroupNets, group: str, params: dict) -> None:
-    """Copy the group's actor and communication tensors into ``nets``; anything off is a ConfigError."""
-    expected = {group: {n: (tuple(p.shape), "float32") for n, p in nets.named_parameters()}}
-    run_dir.check_params(params, expected, groups_must_match=False)
+    spec = next(s for s in specs if agent in s.agents)
+    nets = GroupNets(spec, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru, with_critic=False)
+    acting = {n: a for n, a in params.get(spec.name, {}).items() if n.startswith(ACTING_PREFIXES)}
+    expected = {spec.name: {n: (tuple(p.shape), "float32") for n, p in nets.named_parameters()}}
+    run_dir.check_params({spec.name: acting}, expected, groups_must_match=False)
     with torch.no_grad():
         for name, p in nets.named_parameters():
-            p.copy_(torch.from_numpy(np.array(params[group][name], np.float32)))
-
-
-def policy_from_params(cfg: Config, shape: EnvShape, agent: int, params: dict) -> AgentPolicy:
-    spec = group_of(cfg, shape, agent)
-    nets = acting_networks(cfg, spec)
-    acting = {n: a for n, a in params.get(spec.name, {}).items() if n.startswith(ACTING_PREFIXES)}
-    load_acting_params(nets, spec.name, {spec.name: acting})
+            p.copy_(torch.from_numpy(np.array(acting[name], np.float32)))
     nets.eval()
     return AgentPolicy(spec, nets, nets.gru_size)
 

@@ -25,18 +25,14 @@ from deploy.world_core import WorldCore, WorldRun
 RUN = "serial"
 
 
-def serial_agents(cfg: Config, params: dict, team, seed: int, greedy: bool) -> dict[int, AgentCore]:
-    shape = EnvShape.probe(cfg)
-    return {j: AgentCore(cfg, team, j, policy_from_params(cfg, shape, j, params), stream_seed(seed, j), greedy)
-            for j in range(len(team.agents))}
-
-
 def run_serial(cfg: Config, params: dict, episodes: int, seed: int, greedy: bool = True,
                miss_action: str | int = "last") -> dict:
     env = make_env(cfg)
     team = layout_of(env, cfg)
     world = WorldCore(env, team, seed, miss_action)
-    agents = serial_agents(cfg, params, team, seed, greedy)
+    shape = EnvShape.probe(cfg)
+    agents = {j: AgentCore(cfg, team, j, policy_from_params(cfg, shape, j, params), stream_seed(seed, j), greedy)
+              for j in range(len(team.agents))}
     run = WorldRun()
     start = time.monotonic()
     newest: dict[int, Message] = {}  # each sender's newest message, as a ring of size one keeps it
@@ -47,7 +43,6 @@ def run_serial(cfg: Config, params: dict, episodes: int, seed: int, greedy: bool
             actions, sent = {}, {}
             for j in world.live():
                 o = decode_observation(encode_observation(RUN, team, world.observation(j)), RUN, team, j)
-                run.observations_sent += 1
                 action, content = agents[j].decide(o, newest)
                 if cfg.model.comm_channels > 0:
                     payload = encode_msg(RUN, team, Message(j, o.episode, o.step, content, time.time_ns()))

@@ -16,6 +16,7 @@ import numpy as np
 
 from a3c2.config import Config
 from a3c2.episode_stats import mean_metrics
+from deploy.messages import FAULTS
 from deploy.world_core import WorldCounters, WorldRun
 
 
@@ -27,7 +28,7 @@ def injected_faults(cfg: Config, reports: dict) -> dict:
     """The faults the receivers applied (each agent node sets its own); the config's where no
     node reported, "mixed" where they differ."""
     faults = {}
-    for name in ("p_loss", "noise", "p_jumble"):
+    for name in FAULTS:
         values = {r.faults[name] for r in reports.values()}
         faults[name] = getattr(cfg.channel, name) if not values else values.pop() if len(values) == 1 else "mixed"
     return faults
@@ -53,14 +54,6 @@ def channel_summary(cfg: Config, reports: dict) -> dict:
     }
 
 
-def action_summary(counters: WorldCounters, run: WorldRun) -> dict:
-    return {
-        "received": counters.actions_received, "missed_deadline": counters.actions_missed,
-        "missed_by_agent": dict(counters.per_agent_missed), "defaulted_no_node": counters.actions_defaulted,
-        "malformed": run.malformed_actions, "stale": run.stale_actions,
-    }
-
-
 def summarize(cfg: Config, run: WorldRun, counters: WorldCounters, greedy: bool | None, run_name: str,
               nodes: list[str]) -> dict:
     """``greedy`` None: each agent node chose (a world alone does not know how they act)."""
@@ -75,7 +68,11 @@ def summarize(cfg: Config, run: WorldRun, counters: WorldCounters, greedy: bool 
     }
     result.update(mean_metrics(records))
     result["channel"] = channel_summary(cfg, run.reports)
-    result["actions"] = action_summary(counters, run)
+    result["actions"] = {
+        "received": counters.actions_received, "missed_deadline": counters.actions_missed,
+        "missed_by_agent": dict(counters.per_agent_missed), "defaulted_no_node": counters.actions_defaulted,
+        "malformed": run.malformed_actions, "stale": run.stale_actions,
+    }
     result["per_episode"] = [{"length": e.record["length"], "missed": e.missed, "defaulted": e.defaulted}
                              for e in run.episodes]
     result["nodes"] = {"started": nodes, "joined": run.joined, "lost": run.lost,

@@ -1,18 +1,29 @@
 """What every node of a deployment knows of the team: agent names in the environment's order,
 observation sizes, action counts and the message size. Both ends build it from the run's config,
-so nothing of it travels on the wire."""
+so nothing of it travels on the wire. ``NodeOptions``: how a node joins the run."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 import envs
 from a3c2.channel import message_dim
-from a3c2.config import Config
+from a3c2.config import Config, DeployConfig
 from a3c2.wire import WireError
 from envs import contract
+
+
+@dataclass
+class NodeOptions:
+    """A world or agent node's run name, Zenoh endpoints and config file, and deploy options."""
+
+    run: str
+    listen: list[str] = field(default_factory=list)
+    connect: list[str] = field(default_factory=list)
+    config_file: str | None = None
+    deploy: DeployConfig = field(default_factory=DeployConfig)
 
 
 @dataclass(frozen=True)

@@ -47,7 +47,6 @@ class WorldRun:
     lost: list[dict] = field(default_factory=list)
     malformed_actions: int = 0
     stale_actions: int = 0
-    observations_sent: int = 0
     steps: int = 0
     wall_s: float = 0.0
     reports: dict = field(default_factory=dict)  # agent name -> its final Report
@@ -85,18 +84,16 @@ class WorldCore:
         self._index = {a: j for j, a in enumerate(team.agents)}
         self.counters = WorldCounters()
         self.episode = -1
-        self.t = 0
-        self._obs: dict[str, np.ndarray] = {}
-        self._prev = _Previous.silent(self.num_agents, self.restricted)
-        self._book_of_episode = EpisodeBook(1, self.shared)
-        self._last_action: dict[int, int] = {}
-        self._missed = self._defaulted = 0
+        self._start_episode({})
 
     def begin_episode(self) -> None:
         # Seeded once: later episodes continue the environment's own generator, as evaluate's do.
-        self._obs, _ = self.env.reset(seed=self.seed if self.episode < 0 else None)
+        obs, _ = self.env.reset(seed=self.seed if self.episode < 0 else None)
         self.episode += 1
-        self.t = 0
+        self._start_episode(obs)
+
+    def _start_episode(self, obs: dict[str, np.ndarray]) -> None:
+        self._obs, self.t = obs, 0
         self._prev = _Previous.silent(self.num_agents, self.restricted)
         self._book_of_episode = EpisodeBook(1, self.shared)
         self._last_action = {}
@@ -132,7 +129,7 @@ class WorldCore:
         obs, rewards, terms, truncs, infos = self.env.step({self.team.agents[j]: a for j, a in chosen.items()})
         self._book(rewards)
         # The messages of this step are routed by the graph of the next one, the receiving step.
-        hears = self._hearing() if self.restricted else None
+        hears = hearing(self.env, self._index, self.team.graph_roles) if self.restricted else None
         self.t += 1
         self.counters.steps += 1
         over = not self.env.agents
@@ -160,9 +157,6 @@ class WorldCore:
             return self._last_action.get(j, 0)
         return int(self.miss_action)
 
-    def _hearing(self) -> np.ndarray:
-        return hearing(self.env, self._index, self.team.graph_roles)
-
     def _book(self, rewards: dict) -> None:
         r = np.zeros((1, self.num_agents), np.float64)  # an absent agent's reward is 0
         for a, value in rewards.items():
@@ -179,6 +173,3 @@ def check_miss_action(team: TeamLayout, miss_action: str | int) -> None:
     if miss_action != "last" and not (isinstance(miss_action, int) and 0 <= miss_action < min(team.num_actions)):
         raise ValueError(f"the miss action must be 'last' or an action every agent has (0..{min(team.num_actions) - 1}), "
                          f"got {miss_action!r}")
-
-
-

@@ -15,41 +15,29 @@ from __future__ import annotations
 
 import queue
 import time
-from dataclasses import dataclass, field
-
 import numpy as np
 import zenoh
 
-from a3c2.config import DeployConfig
 from a3c2.keys import RunKeys
 from a3c2.protocol.control import encode_stop
 from a3c2.transport import open_session
 from a3c2.wire import WireError
 from deploy.messages import Action, Report, decode_from_agent, encode_observation
+from deploy.team_layout import NodeOptions
 from deploy.world_core import EpisodeEnd, WorldCore, WorldRun
 
-
-@dataclass
-class WorldNodeOptions:
-    run: str
-    listen: list[str] = field(default_factory=list)
-    connect: list[str] = field(default_factory=list)
-    config_file: str | None = None
-    mode: str | None = None
-    step_deadline_s: float = DeployConfig.step_deadline_s
-    settle_s: float = DeployConfig.settle_s  # after the last expected node appeared: for the agents' links to form
-    report_timeout_s: float = 5.0
+REPORT_TIMEOUT_S = 5.0  # how long the world waits for the agents' reports after the stop
 
 
 class WorldNode:
-    def __init__(self, core: WorldCore, options: WorldNodeOptions):
+    def __init__(self, core: WorldCore, options: NodeOptions):
         self.core, self.opts = core, options
         self.team = core.team
         self.keys = RunKeys(options.run)
         self.events: queue.SimpleQueue = queue.SimpleQueue()
         self.present: set[int] = set()
         self.record = WorldRun()
-        self._session: zenoh.Session | None = None
+        self.session: zenoh.Session | None = None
         self._declared: list = []
         self._obs_pubs: dict[int, zenoh.Publisher] = {}
         self._stopping = False
@@ -58,7 +46,7 @@ class WorldNode:
     # --- session ---------------------------------------------------------------------------------
     def open(self) -> "WorldNode":
         o = self.opts
-        self._session = s = open_session(o.connect, o.listen, o.config_file, o.mode)
+        self.session = s = open_session(o.connect, o.listen, o.config_file)
         events = self.events
         self._declared = [
             s.declare_subscriber(self.keys.deploy_act_all,
@@ -71,14 +59,10 @@ class WorldNode:
         self._stop_pub = s.declare_publisher(self.keys.ctl_stop, congestion_control=zenoh.CongestionControl.BLOCK)
         return self
 
-    @property
-    def session(self) -> zenoh.Session:
-        return self._session
-
     def close(self) -> None:
-        if self._session is not None:
-            self._session.close()
-            self._session = None
+        if self.session is not None:
+            self.session.close()
+            self.session = None
 
     def __enter__(self) -> "WorldNode":
         return self.open()
@@ -89,12 +73,12 @@ class WorldNode:
     # --- membership --------------------------------------------------------------------------------
     def wait_for_agents(self, wanted: set[int], timeout_s: float, still_starting=lambda: True) -> set[int]:
         """Wait until every agent in ``wanted`` has a node (or the timeout, or ``still_starting()``
-        turns false), then ``settle_s`` more; returns the agents present."""
+        turns false), then ``settle_s`` more for the agents' links to form; returns the agents present."""
         deadline = time.monotonic() + timeout_s
         while not wanted <= self.present and time.monotonic() < deadline and still_starting():
             self._drain(timeout=0.05)
         if self.present:
-            time.sleep(self.opts.settle_s)
+            time.sleep(self.opts.deploy.settle_s)
             self._drain()
         return set(self.present)
 
@@ -134,7 +118,7 @@ class WorldNode:
         expected = [j for j in core.live() if j in self.present]
         for j in expected:
             self._publish(j, encode_observation(self.opts.run, self.team, core.observation(j, time.time_ns())))
-        actions = self._collect(set(expected), time.monotonic() + self.opts.step_deadline_s)
+        actions = self._collect(set(expected), time.monotonic() + self.opts.deploy.step_deadline_s)
         outcome = core.step(actions, set(self.present))
         for j in outcome.ended:
             if j in self.present:
@@ -146,11 +130,10 @@ class WorldNode:
     def _publish(self, agent: int, payload: bytes) -> None:
         pub = self._obs_pubs.get(agent)
         if pub is None:
-            pub = self._obs_pubs[agent] = self._session.declare_publisher(
+            pub = self._obs_pubs[agent] = self.session.declare_publisher(
                 self.keys.deploy_obs(self.team.agents[agent]), congestion_control=zenoh.CongestionControl.BLOCK,
                 express=True)
         pub.put(payload)
-        self.record.observations_sent += 1
 
     def _collect(self, pending: set[int], deadline: float) -> dict[int, int]:
         actions: dict[int, int] = {}
@@ -219,7 +202,7 @@ class WorldNode:
         self._stopping = True
         there = {self.team.agents[j] for j in self.present}
         self._stop_pub.put(encode_stop(self.opts.run, reason))
-        deadline = time.monotonic() + self.opts.report_timeout_s
+        deadline = time.monotonic() + REPORT_TIMEOUT_S
         while there - set(self.record.reports) and time.monotonic() < deadline:
             self._drain(timeout=0.05)
         return self.record.reports

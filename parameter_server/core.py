@@ -73,6 +73,16 @@ class ParameterServerCore:
             params = self._snapshot_locked().params if push.want_params else None
             return PushReply(True, self.version, params)
 
+    def follow_progress(self, env_steps: int) -> None:
+        """Set Adam's learning rate for a run that has taken ``env_steps`` (``lr_schedule``)."""
+        train = self.cfg.train
+        if train.lr_schedule == "constant":
+            return
+        lr = train.lr * max(0.0, 1.0 - env_steps / train.max_steps)
+        with self._lock:
+            for group in self.optimizer.param_groups:
+                group["lr"] = lr
+
     def _validate(self, push: GradientPush) -> int:
         if push.push_id <= self.last_push.get(push.worker, 0):
             raise PushRefused("duplicate", f"push {push.push_id} of {push.worker} was already applied")
@@ -108,6 +118,7 @@ class ParameterServerCore:
                 "staleness_sum": self.staleness_sum,
                 "staleness_mean": self.staleness_sum / applied,
                 "staleness_max": self.staleness_max,
+                "lr": self.optimizer.param_groups[0]["lr"],
             }
 
     def bookkeeping(self) -> dict:

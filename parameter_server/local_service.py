@@ -30,14 +30,11 @@ class InProcessService:
         reply = self.core.push(push)
         reply.stop = self.stopping.is_set()
         if not reply.accepted:
-            self._say_once(reply.error, reply.detail)
+            # A refused push is a symptom (NaN gradients, a shape bug): say it once per code, not per push.
+            self.refused[reply.error] += 1
+            if self.refused[reply.error] == 1:
+                print(f"warning: push refused ({reply.error}: {reply.detail})", file=sys.stderr, flush=True)
         return reply
-
-    def _say_once(self, code: str, detail: str) -> None:
-        # A refused push is a symptom (NaN gradients, a shape bug): say it once per code, not per push.
-        self.refused[code] += 1
-        if self.refused[code] == 1:
-            print(f"warning: push refused ({code}: {detail})", file=sys.stderr, flush=True)
 
     def report(self, report: WorkerReport) -> None:
         self.on_report(report)

@@ -20,6 +20,7 @@ final checkpoint.
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import sys
 import threading
@@ -51,8 +52,7 @@ class ParameterServerProcess:
         counters = counters or {}
         self.core, self.session, self.keys, self.out = core, session, RunKeys(run), out
         self.log = RunLog(out, cfg.train.max_steps, cfg.to_dict(), progress,
-                          env_steps=int(counters.get("env_steps", 0)), agent_steps=int(counters.get("agent_steps", 0)),
-                          episodes=int(counters.get("episodes", 0)))
+                          **{name: int(counters.get(name, 0)) for name in ("env_steps", "agent_steps", "episodes")})
         self.requests: queue.Queue = queue.Queue()
         self.events: queue.Queue = queue.Queue()
         self.stop_requested = threading.Event()
@@ -164,7 +164,8 @@ class ParameterServerProcess:
                 except Exception as error:  # a bug must not stop the server: the caller gets a code
                     self.core.count_rejected("internal")
                     self.say(f"internal error answering {kind}: {type(error).__name__}: {error}")
-                    self._try_reply_err(query, protocol.error_reply(self.keys.run, "internal", str(error), self.core.version))
+                    with contextlib.suppress(zenoh.ZError):  # the query was already answered or the caller is gone
+                        query.reply_err(protocol.error_reply(self.keys.run, "internal", str(error), self.core.version))
 
     def _answer(self, kind: str, query: zenoh.Query) -> None:
         if kind == "update":
@@ -196,13 +197,6 @@ class ParameterServerProcess:
         blob = self.params.current()[1] if wants_params else None
         query.reply(self.keys.ps_update, protocol.push_reply(run, reply.version, reply.version - 1 - push.base_version, blob))
 
-    @staticmethod
-    def _try_reply_err(query: zenoh.Query, payload: bytes) -> None:
-        try:
-            query.reply_err(payload)
-        except zenoh.ZError:
-            pass  # the query was already answered or the caller is gone
-
     # --- events on the main thread ----------------------------------------------------------
     def _drain_events(self) -> None:
         while True:
@@ -222,6 +216,7 @@ class ParameterServerProcess:
             self.stats_rejected[getattr(error, "code", "malformed")] += 1
             return
         self.log.add(report)
+        self.core.follow_progress(self.log.env_steps)
 
     def _on_liveliness(self, kind: zenoh.SampleKind, key: str) -> None:
         try:
@@ -248,14 +243,13 @@ class ParameterServerProcess:
             "updates_rejected": sum(counters["updates_rejected"].values()),
             "staleness_mean": (counters["staleness_sum"] - base["staleness_sum"]) / applied if applied else 0.0,
             "staleness_max": counters["staleness_max"],
+            "lr": counters["lr"],
             "workers_alive": len(self.alive),
         })
         self._interval_base, self._last_log = counters, now
 
     def _checkpoint(self) -> None:
-        counters = {"env_steps": self.log.env_steps, "agent_steps": self.log.agent_steps,
-                    "episodes": self.log.episodes, **self.core.bookkeeping()}
-        write_checkpoint(self.out, self.core, counters)
+        write_checkpoint(self.out, self.core, {**self.log.counters(), **self.core.bookkeeping()})
         self._last_ckpt_updates = self.core.updates_applied
 
     def status(self) -> dict:

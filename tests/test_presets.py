@@ -38,10 +38,13 @@ def test_presets_keep_table1_architecture_and_fit_two_cores(name):
     _, _, _, cc, x = TABLE1[name]
     cfg = config_from_preset(name).check()
     assert (cfg.model.comm_channels, cfg.model.size_x) == (cc, x)
-    assert cfg.train.workers <= 2 and cfg.train.lr == 1e-3
-    # Every value that departs from Table 1 is recorded beside it, and a measured result is there.
+    assert cfg.train.workers <= 2 and cfg.train.lr in (1e-3, 2e-3)
+    # Every value that departs from the paper is recorded beside it, and a measured result is there.
     row = preset_row(name)
-    assert set(row["paper"]) <= {"gamma", "lr", "workers", "envs_per_worker"}
+    assert set(row["paper"]) <= {"gamma", "lr", "workers", "envs_per_worker", "t_max", "centralized_critic", "lr_schedule"}
+    paper_cfg = config_from_preset(name, paper=True).check()
+    assert not paper_cfg.model.centralized_critic and paper_cfg.train.t_max == 25
+    assert paper_cfg.train.lr_schedule == "constant"
     assert row["expected"] and "TBD" not in row["expected"]
 
 

@@ -95,3 +95,33 @@ def test_state_round_trip_restores_adam(core):
     for g, t in a.params.items():
         for n, arr in t.items():
             np.testing.assert_array_equal(arr, b.params[g][n])
+
+
+def core_with_schedule(schedule):
+    cfg = config_from_preset("hidden-reward", {"model.size_x": 1, "model.comm_channels": 2, "train.lr": 1e-3,
+                                               "train.max_steps": 1000, "train.lr_schedule": schedule}).check()
+    return ParameterServerCore(cfg, EnvShape.probe(cfg))
+
+
+def first_step_sizes(core):
+    before = core.snapshot().params
+    after = core.push(GradientPush("w", 1, 0, zero_grads(core))).params
+    steps = np.concatenate([np.abs(after[g][n] - a).ravel() for g, t in before.items() for n, a in t.items()])
+    return steps.min(), steps.max()
+
+
+def test_linear_schedule_scales_adams_step_with_the_steps_left():
+    core = core_with_schedule("linear")
+    core.follow_progress(250)
+    assert core.counters()["lr"] == pytest.approx(7.5e-4)
+    # Adam's first step is lr * sign(g): three quarters of the run left, three quarters of the step.
+    assert first_step_sizes(core) == pytest.approx((7.5e-4, 7.5e-4), abs=1e-7)
+    core.follow_progress(1200)  # past max_steps (the last reports overshoot): 0, never negative
+    assert core.counters()["lr"] == 0.0
+
+
+def test_constant_schedule_ignores_progress():
+    core = core_with_schedule("constant")
+    core.follow_progress(900)
+    assert core.counters()["lr"] == 1e-3
+    assert first_step_sizes(core) == pytest.approx((1e-3, 1e-3), abs=1e-7)

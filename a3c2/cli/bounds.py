@@ -7,7 +7,7 @@ import json
 import click
 
 import envs
-from a3c2.cli.errors import UserError
+from a3c2.cli.errors import UserError, user_errors
 from a3c2.cli.options import apply_options
 from a3c2.config import Config, ConfigError, EnvConfig, config_from_preset
 from a3c2.evaluation import result_lines
@@ -22,11 +22,9 @@ def env_config(preset: str | None, env: str | None, env_args) -> EnvConfig:
     """The environment of ``--preset`` (its name and kwargs) or ``--env``, with ``--env-arg`` on top."""
     if (preset is None) == (env is None):
         raise UserError("give exactly one of --preset and --env")
-    try:
+    with user_errors(ConfigError):
         cfg = config_from_preset(preset) if preset is not None else Config(env=EnvConfig(name=env))
         return apply_options(cfg, env_args, {}).env
-    except ConfigError as e:
-        raise UserError(str(e)) from None
 
 
 def native_env(env: EnvConfig) -> bool:

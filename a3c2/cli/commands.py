@@ -8,7 +8,8 @@ import click
 import numpy as np
 
 import envs
-from a3c2.cli.errors import UserError
+from a3c2.cli.errors import user_errors
+from a3c2.policy_bounds import random_policy
 
 
 @click.group()
@@ -32,9 +33,7 @@ def list_envs():
 
 def _compact(agents: str) -> str:
     parts = agents.split(", ")
-    if len(parts) > 6:
-        return ", ".join(parts[:3] + ["...", parts[-1]])
-    return agents
+    return ", ".join(parts[:3] + ["...", parts[-1]]) if len(parts) > 6 else agents
 
 
 @main.command("rollout")
@@ -44,17 +43,13 @@ def _compact(agents: str) -> str:
 @click.option("--seed", default=0, show_default=True, type=int)
 def rollout(env_name, episodes, num_envs, seed):
     """Run a uniformly random policy and print the episode return and length."""
-    try:
+    with user_errors(envs.UnknownEnvError):
         vec = envs.make_vec(env_name, num_envs, seed=seed)
-    except envs.UnknownEnvError as e:
-        raise UserError(str(e)) from None
-    rng = np.random.default_rng(seed)
-    limits = np.asarray(vec.num_actions)
+    act = random_policy(vec, seed)
     vec.reset()
     finished = []
     while len(finished) < episodes:
-        actions = (rng.random((num_envs, vec.num_agents)) * limits).astype(np.int64)
-        finished += vec.step(actions).episodes
+        finished += vec.step(act(vec)).episodes
     finished = finished[:episodes]
     returns = np.array([e["return"] for e in finished])
     lengths = np.array([e["length"] for e in finished])
@@ -76,17 +71,9 @@ def _register() -> None:
     from a3c2.cli.train import train
     from a3c2.cli.worker import worker
 
-    main.add_command(train)
-    main.add_command(evaluate_command)
-    main.add_command(bounds_command)
-    main.add_command(plot_command)
-    main.add_command(freeze_command)
-    main.add_command(presets_command)
-    main.add_command(render_command)
-    main.add_command(deploy)
-    main.add_command(server)
-    main.add_command(worker)
-    main.add_command(status)
+    for command in (train, evaluate_command, bounds_command, plot_command, freeze_command, presets_command,
+                    render_command, deploy, server, worker, status):
+        main.add_command(command)
 
 
 _register()

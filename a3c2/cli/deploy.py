@@ -16,7 +16,7 @@ import click
 import torch
 
 import envs
-from a3c2.cli.errors import UserError
+from a3c2.cli.errors import user_errors
 from a3c2.cli.options import apply_flags, checked_run_name, deploy_options, fault_options, zenoh_options
 from a3c2.config import Config, ConfigError, DeployConfig, channel_overrides, deployment_from_file
 from a3c2.team_builder import EnvShape
@@ -25,14 +25,14 @@ from a3c2.trained_team import team_from_run
 from a3c2.transport import TransportError
 from deploy.agent_core import AgentCore
 from a3c2.seeding import stream_seed
-from deploy.agent_node import AgentNode, AgentNodeOptions, NodeError
+from deploy.agent_node import AgentNode, NodeError
 from deploy.launch import Deployment, LaunchError, LaunchOptions
 from deploy.policy import load_agent_policy
 from deploy.serial import run_serial
 from deploy.summary import describe, summarize
-from deploy.team_layout import layout_of, make_env, team_layout
+from deploy.team_layout import NodeOptions, layout_of, make_env, team_layout
 from deploy.world_core import WorldCore, check_miss_action
-from deploy.world_node import WorldNode, WorldNodeOptions
+from deploy.world_node import WorldNode
 
 DEFAULT_RUN = "deploy"
 # In peer mode nobody forwards for others: an agent must accept its teammates' connections (which
@@ -66,19 +66,15 @@ def _checkpoint_arg(fn):
 
 
 def _loaded(run_dir: Path, p_loss, noise, p_jumble) -> tuple[Config, dict, dict]:
-    try:
+    with user_errors(ConfigError, envs.UnknownEnvError):
         cfg, params, meta = load_run(run_dir)
         return channel_overrides(cfg, p_loss, noise, p_jumble), params, meta
-    except (ConfigError, envs.UnknownEnvError) as e:
-        raise UserError(str(e)) from None
 
 
 def _deploy_config(options: dict, base: DeployConfig | None = None) -> DeployConfig:
     """``base`` (default: DeployConfig's defaults) with the deploy flags given on top, checked."""
-    try:
+    with user_errors(ConfigError):
         return apply_flags(DeployConfig() if base is None else base, options).check()
-    except ConfigError as e:
-        raise UserError(str(e)) from None
 
 
 def _echo(result: dict, as_json: bool) -> None:
@@ -112,20 +108,15 @@ def run_command(run_dir, p_loss, noise, p_jumble, serial, as_json, **options):
     """Start the world node and one process per agent on loopback, run N episodes, stop them all."""
     opts = _deploy_config(options, LaunchOptions())
     cfg, params, meta = _loaded(run_dir, p_loss, noise, p_jumble)
-    try:
+    with user_errors(ConfigError, ValueError):
         team_from_run(cfg, params, meta)  # a checkpoint that does not fit fails here, not in J processes
         check_miss_action(team_layout(cfg), opts.miss)
-    except (ConfigError, ValueError) as e:
-        raise UserError(str(e)) from None
     torch.set_num_threads(1)
     if serial:
         _echo(run_serial(cfg, params, opts.episodes, opts.seed, greedy=not opts.sample, miss_action=opts.miss), as_json)
         return
-    try:
-        with Deployment(run_dir, cfg, opts) as deployment:
-            result = deployment.run()
-    except (LaunchError, TransportError) as e:
-        raise UserError(str(e)) from None
+    with user_errors(LaunchError, TransportError), Deployment(run_dir, cfg, opts) as deployment:
+        result = deployment.run()
     _echo(result, as_json)
 
 
@@ -148,25 +139,19 @@ def world_command(run_dir, run, connect, listen, zenoh_config, wait_for, as_json
     run = checked_run_name(run)
     env = make_env(cfg)
     team = layout_of(env, cfg)
-    try:
+    with user_errors(ValueError):
         core = WorldCore(env, team, opts.seed, opts.miss)
-    except ValueError as e:
-        raise UserError(str(e)) from None
-    node_options = WorldNodeOptions(run=run, listen=list(listen), connect=list(connect), config_file=zenoh_config,
-                                    step_deadline_s=opts.step_deadline_s, settle_s=opts.settle_s)
+    node_options = NodeOptions(run=run, listen=list(listen), connect=list(connect), config_file=zenoh_config, deploy=opts)
     wanted = len(team.agents) if wait_for is None else wait_for
-    try:
-        with WorldNode(core, node_options) as world:
-            # SIGINT / SIGTERM end the run after the step under way, with the summary of the
-            # episodes finished and the agents told to stop (a world across hosts runs long).
-            for sig in (signal.SIGTERM, signal.SIGINT):
-                signal.signal(sig, lambda *_: world.request_stop())
-            world.wait_for_agents(set(range(len(team.agents))), opts.start_timeout_s,
-                                  still_starting=lambda: len(world.present) < wanted and not world.stop_requested)
-            record = world.run(opts.episodes)
-            world.stop_agents()
-    except TransportError as e:
-        raise UserError(str(e)) from None
+    with user_errors(TransportError), WorldNode(core, node_options) as world:
+        # SIGINT / SIGTERM end the run after the step under way, with the summary of the
+        # episodes finished and the agents told to stop (a world across hosts runs long).
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, lambda *_: world.request_stop())
+        world.wait_for_agents(set(range(len(team.agents))), opts.start_timeout_s,
+                              still_starting=lambda: len(world.present) < wanted and not world.stop_requested)
+        record = world.run(opts.episodes)
+        world.stop_agents()
     nodes = sorted({x["agent"] for x in record.joined})
     _echo(summarize(cfg, record, core.counters, None, run, nodes), as_json)
 
@@ -187,23 +172,18 @@ def agent_command(agent_id, run_dir, run, connect, listen, zenoh_config, config_
     run = checked_run_name(run)
     torch.set_num_threads(1)
     team = team_layout(cfg)
-    try:
+    with user_errors(ValueError, ConfigError):
         agent = team.resolve(agent_id)
         policy = load_agent_policy(run_dir, cfg, EnvShape.probe(cfg), agent)
-    except (ValueError, ConfigError) as e:
-        raise UserError(str(e)) from None
     core = AgentCore(cfg, team, agent, policy, stream_seed(opts.seed, agent), greedy=not opts.sample)
     if not listen and zenoh_config is None:
         listen = [AGENT_DEFAULT_LISTEN]
-    node = AgentNode(core, AgentNodeOptions(run=run, connect=list(connect), listen=list(listen),
-                                            config_file=zenoh_config, msg_wait_s=opts.msg_wait_s,
-                                            start_timeout_s=opts.start_timeout_s, world_grace_s=opts.world_grace_s))
+    node = AgentNode(core, NodeOptions(run=run, connect=list(connect), listen=list(listen), config_file=zenoh_config,
+                                       deploy=opts))
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: node.inbox.request_stop())
-    try:
+    with user_errors(NodeError, TransportError):
         node.run()
-    except (NodeError, TransportError) as e:
-        raise UserError(str(e)) from None
 
 
 def _agent_config(run_dir: Path, config_file: Path | None, p_loss, noise, p_jumble,
@@ -212,8 +192,6 @@ def _agent_config(run_dir: Path, config_file: Path | None, p_loss, noise, p_jumb
     with the flags given on top."""
     if config_file is None:
         return _loaded(run_dir, p_loss, noise, p_jumble)[0], _deploy_config(options)
-    try:
+    with user_errors(ConfigError, envs.UnknownEnvError):
         cfg, base = deployment_from_file(config_file)
         return channel_overrides(cfg, p_loss, noise, p_jumble), _deploy_config(options, base)
-    except (ConfigError, envs.UnknownEnvError) as e:
-        raise UserError(str(e)) from None

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from a3c2.cli.errors import UserError
+from a3c2.cli.errors import user_errors
 from a3c2.config import ConfigError
 from a3c2.freeze import freeze_group
 
@@ -18,10 +18,8 @@ from a3c2.freeze import freeze_group
               help="a new directory for actor.safetensors and actor.json")
 def freeze_command(run, group, out):
     """Freeze RUN's actor of --group (e.g. mpe-tag-duel's prey, for mpe-tag's prey_policy)."""
-    try:
+    with user_errors(ConfigError):
         frozen = freeze_group(run, group, out)
-    except ConfigError as e:
-        raise UserError(str(e)) from None
     click.echo(f"wrote {out}: the {group} actor of {frozen['source']['env']} at version "
                f"{frozen['source']['version']} ({frozen['obs_dim']} observation values, {frozen['num_actions']} actions); "
                f"use it with --env-arg prey_policy={out}")

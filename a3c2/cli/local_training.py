@@ -37,7 +37,12 @@ def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line
     torch.set_num_threads(1)
     core = ParameterServerCore(cfg, EnvShape.probe(cfg))
     log = RunLog(out, cfg.train.max_steps, cfg.to_dict(), progress, on_line=on_line)
-    service = InProcessService(core, log.add)
+
+    def on_report(report) -> None:
+        log.add(report)
+        core.follow_progress(log.env_steps)
+
+    service = InProcessService(core, on_report)
     loops = [WorkerLoop(cfg, service, f"w{i}", stream_seed(cfg.train.seed, i), overlap_push=False)
              for i in range(cfg.train.workers)]
     errors: list[Exception] = []
@@ -54,14 +59,14 @@ def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line
                 log.flush(_server_stats(core))
             if out is not None and core.updates_applied - last_ckpt >= cfg.train.checkpoint_interval:
                 last_ckpt = core.updates_applied
-                write_checkpoint(out, core, _run_counters(log))
+                write_checkpoint(out, core, log.counters())
     except KeyboardInterrupt:
         print("interrupted: stopping workers and writing a checkpoint", file=sys.stderr)
     finally:
         stop_workers(service, loops, threads)
     line = log.flush(_server_stats(core))
     if out is not None:
-        write_checkpoint(out, core, _run_counters(log))
+        write_checkpoint(out, core, log.counters())
     log.close()
     if errors:
         raise errors[0]
@@ -90,8 +95,5 @@ def stop_workers(service: InProcessService, loops: list[WorkerLoop], threads: li
 def _server_stats(core: ParameterServerCore) -> dict:
     c = core.counters()
     return {"version": c["version"], "updates": c["updates_applied"],
-            "updates_rejected": sum(c["updates_rejected"].values()), "staleness_mean": c["staleness_mean"]}
-
-
-def _run_counters(log: RunLog) -> dict:
-    return {"env_steps": log.env_steps, "agent_steps": log.agent_steps, "episodes": log.episodes}
+            "updates_rejected": sum(c["updates_rejected"].values()), "staleness_mean": c["staleness_mean"],
+            "lr": c["lr"]}

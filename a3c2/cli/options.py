@@ -16,7 +16,7 @@ from pathlib import Path
 
 import click
 
-from a3c2.cli.errors import UserError
+from a3c2.cli.errors import user_errors
 from a3c2.config import (SECTIONS, ChannelConfig, Config, ConfigError, DeployConfig, choices, config_from_file,
                          config_from_preset, field_docs)
 from a3c2.keys import validate_name
@@ -117,10 +117,8 @@ def zenoh_options(listen: bool, default_run: str = DEFAULT_RUN, listen_help: str
 
 
 def checked_run_name(run: str) -> str:
-    try:
+    with user_errors(ValueError):
         return validate_name(run, "run name")
-    except ValueError as e:
-        raise UserError(str(e)) from None
 
 
 def config_from_options(preset: str | None, env_args, options: dict, env: str | None = None,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from a3c2.cli.errors import UserError
+from a3c2.cli.errors import UserError, user_errors
 from a3c2.learning_curves import X_AXES, CurveError, group_runs, load_run, plot_groups
 
 FORMATS = (".png", ".svg", ".pdf")
@@ -41,9 +41,7 @@ def plot_command(run_dirs, out, x_axis, metric, labels, bounds, title):
     if out.suffix.lower() not in FORMATS:
         raise UserError(f"--out must end in {', '.join(FORMATS)}, got {out.name!r}")
     reference = _bounds(bounds)
-    try:
+    with user_errors(CurveError):
         groups = group_runs([load_run(d) for d in run_dirs], list(labels))
         plot_groups(groups, x_axis, metric, out, title, reference)
-    except CurveError as e:
-        raise UserError(str(e)) from None
     click.echo(f"wrote {out}: {len(groups)} curve(s) of {metric} against {x_axis}")

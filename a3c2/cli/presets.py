@@ -24,8 +24,15 @@ def describe(name: str) -> dict:
     }
 
 
+def _shown(value) -> str:
+    if isinstance(value, bool):
+        return str(value).lower()
+    return f"{value:g}" if isinstance(value, (int, float)) else str(value)
+
+
 def _text(d: dict) -> str:
-    differs = ", ".join(f"{k} {v['here']:g} (paper {v['paper']:g})" for k, v in d["differs_from_table1"].items())
+    differs = ", ".join(f"{k} {_shown(v['here'])} (paper {_shown(v['paper'])})"
+                        for k, v in d["differs_from_table1"].items())
     env = d["env"] + (f" {d['env_kwargs']}" if d["env_kwargs"] else "")
     channel = f"CC={d['comm_channels']}" + (f", {d['topology']} topology, {d['receive']} of received"
                                             if d["topology"] != "broadcast" else "")

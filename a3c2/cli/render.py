@@ -8,7 +8,7 @@ import click
 import torch
 
 import envs
-from a3c2.cli.errors import UserError
+from a3c2.cli.errors import UserError, user_errors
 from a3c2.config import ConfigError
 from a3c2.run_dir import load_run
 from a3c2.trained_team import team_from_run
@@ -36,13 +36,11 @@ def render_command(run_dir, out, seed, sample, max_steps, fps):
     from a3c2.episode_drawing import NoDrawerError
     from a3c2.episode_render import record_episode, write_gif, write_png
 
-    try:
+    with user_errors(ConfigError, envs.UnknownEnvError, NoDrawerError):
         cfg, params, meta = load_run(run_dir)
         team, _ = team_from_run(cfg, params, meta)
         torch.set_num_threads(1)
         episode = record_episode(cfg, team, seed, greedy=not sample, max_steps=max_steps)
-    except (ConfigError, envs.UnknownEnvError, NoDrawerError) as e:
-        raise UserError(str(e)) from None
     out.parent.mkdir(parents=True, exist_ok=True)
     drawn = write_gif(episode, out, fps) if out.suffix.lower() == ".gif" else write_png(episode, out)
     end = "cut at --max-steps" if episode.record is None else "episode over"

@@ -17,7 +17,7 @@ import torch
 
 from a3c2 import run_dir
 from a3c2.checkpoint import CheckpointError
-from a3c2.cli.errors import UserError
+from a3c2.cli.errors import UserError, user_errors
 from a3c2.cli.options import (apply_options, checked_run_name, config_from_options, config_of_file, training_options,
                               zenoh_options)
 from a3c2.config import Config, ConfigError
@@ -58,11 +58,8 @@ def server(preset, env_name, env_args, run, listen, connect, zenoh_config, out, 
     # workers need (measured: 0.2 of a core at 15 updates/s, 0.04 with one thread).
     torch.set_num_threads(1)
     core, counters = build_core(preset, env_args, options, out, resume, env_name, config_file)
-    try:
-        session = open_session(connect, listen, zenoh_config,
-                               connect_timeout_s=CONNECT_TIMEOUT_S if connect else None)
-    except TransportError as e:
-        raise UserError(str(e)) from None
+    with user_errors(TransportError):
+        session = open_session(connect, listen, zenoh_config, connect_timeout_s=CONNECT_TIMEOUT_S if connect else None)
     with session:
         if out is not None:
             write_run_config(out, core.cfg, fresh=not resume)
@@ -79,12 +76,9 @@ def build_core(preset, env_args, options, out: Path | None, resume: bool,
                env: str | None = None, config_file: Path | None = None) -> tuple[ParameterServerCore, dict]:
     """The core, fresh or restored from --out; every user error is one line, exit 2."""
     try:
-        given = (config_of_file(config_file, preset, env, options.get("paper"))
-                 if config_file is not None else None)
         if resume:
-            return resumed_core(preset, env_args, options, out, env, given)
-        cfg = (apply_options(given, env_args, options) if given is not None
-               else config_from_options(preset, env_args, options, env))
+            return resumed_core(preset, env_args, options, out, env, config_file)
+        cfg = config_from_options(preset, env_args, options, env, config_file)
         if out is not None:
             run_dir.require_new(out, RESUME_ADVICE)
         return ParameterServerCore(cfg, EnvShape.probe(cfg)), {}
@@ -95,12 +89,19 @@ def build_core(preset, env_args, options, out: Path | None, resume: bool,
 
 
 def resumed_core(preset, env_args, options, out: Path | None, env: str | None = None,
-                 given: Config | None = None) -> tuple[ParameterServerCore, dict]:
+                 config_file: Path | None = None) -> tuple[ParameterServerCore, dict]:
+    """The core restored from the checkpoint in ``out``: the checkpoint's config (or the --config
+    file's), with the flags given now on top (e.g. a larger --max-steps)."""
+    given = config_of_file(config_file, preset, env, options.get("paper")) if config_file is not None else None
     if out is None:
         raise ConfigError("--resume needs the --out directory of the run to continue")
-    _, meta = run_dir.read_checkpoint(out)
-    saved = given.to_dict() if given is not None else meta["config"]
-    cfg = resumed_config(saved, preset, env_args, options, env)
+    saved = run_dir.read_checkpoint(out)[1]["config"]
+    cfg = Config.from_dict(saved) if given is None else given
+    if preset is not None and cfg.preset != preset:
+        raise ConfigError(f"--resume: the run was trained with preset {cfg.preset!r}, not {preset!r}")
+    if env is not None and cfg.env.name != env:
+        raise ConfigError(f"--resume: the run was trained on --env {cfg.env.name!r}, not {env!r}")
+    cfg = apply_options(cfg, env_args, options)
     core = ParameterServerCore(cfg, EnvShape.probe(cfg))
     try:
         meta = restore_checkpoint(out, core)
@@ -109,21 +110,9 @@ def resumed_core(preset, env_args, options, out: Path | None, env: str | None = 
     return core, meta.get("counters", {})
 
 
-def resumed_config(saved: dict, preset: str | None, env_args, options: dict, env: str | None = None) -> Config:
-    """The checkpoint's config, with the flags given now on top (e.g. a larger --max-steps)."""
-    cfg = Config.from_dict(saved)
-    if preset is not None and cfg.preset != preset:
-        raise ConfigError(f"--resume: the run was trained with preset {cfg.preset!r}, not {preset!r}")
-    if env is not None and cfg.env.name != env:
-        raise ConfigError(f"--resume: the run was trained on --env {cfg.env.name!r}, not {env!r}")
-    return apply_options(cfg, env_args, options)
-
-
 def write_run_config(out: Path, cfg: Config, fresh: bool) -> None:
     """config.json of the run (a resumed run may change its limits)."""
     if fresh:
-        try:
+        with user_errors(ConfigError):
             run_dir.require_new(out, RESUME_ADVICE)
-        except ConfigError as e:
-            raise UserError(str(e)) from None
     run_dir.write_config(out, cfg)

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from a3c2.cli.errors import UserError
+from a3c2.cli.errors import UserError, user_errors
 from a3c2.cli.options import checked_run_name, zenoh_options
 from a3c2.keys import RunKeys
 from a3c2.protocol.training import decode_status
@@ -23,12 +23,9 @@ CONNECT_TIMEOUT_S = 3.0
 def status(run, connect, zenoh_config, timeout, as_json):
     """Print the version, updates, refusals, workers and rates of a run's server."""
     run = checked_run_name(run)
-    try:
-        with open_session(connect, (), zenoh_config,
-                          connect_timeout_s=CONNECT_TIMEOUT_S if connect or zenoh_config else None) as session:
-            result = query(session, RunKeys(run).ps_status, None, timeout)
-    except TransportError as e:
-        raise UserError(str(e)) from None
+    with user_errors(TransportError), open_session(
+            connect, (), zenoh_config, connect_timeout_s=CONNECT_TIMEOUT_S if connect or zenoh_config else None) as session:
+        result = query(session, RunKeys(run).ps_status, None, timeout)
     if not result.ok:
         raise UserError(f"no parameter server of run {run!r} answered on a3c2/{run}/ps/status within {timeout:g} s")
     try:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from a3c2.cli.errors import UserError
+from a3c2.cli.errors import UserError, user_errors
 from a3c2.cli.options import config_from_options, training_options
 from a3c2.config import ConfigError
 from a3c2.cli.local_training import prepare_run_dir, run_in_process
@@ -32,13 +32,11 @@ from envs import UnknownEnvError
 def train(preset, env_name, env_args, config_file, out, progress, in_process, **options):
     """Train a team: a server and --workers worker processes on loopback (or --in-process)."""
     cfg = checked_config(preset, env_name, env_args, options, config_file)
-    try:
+    with user_errors(ConfigError):
         if in_process:
             prepare_run_dir(out, cfg)
         else:
             require_new(out)
-    except ConfigError as e:
-        raise UserError(str(e)) from None
     if in_process:
         line = run_in_process(cfg, out, progress)
     else:

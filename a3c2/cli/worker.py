@@ -14,7 +14,7 @@ import threading
 
 import click
 
-from a3c2.cli.errors import UserError
+from a3c2.cli.errors import UserError, user_errors
 from a3c2.cli.options import checked_run_name, zenoh_options
 from a3c2.cli.server import install_stop_signals
 from a3c2.config import ConfigError
@@ -39,17 +39,14 @@ def default_worker_id() -> str:
 def worker(run, connect, zenoh_config, worker_id, envs_per_worker, seed):
     """Act in B environments, push gradients to the run's server, receive its parameters."""
     run = checked_run_name(run)
-    try:
+    with user_errors(ValueError):
         worker_id = validate_name(worker_id or default_worker_id(), "worker id")
-    except ValueError as e:
-        raise UserError(str(e)) from None
     stop = threading.Event()
     install_stop_signals(lambda _reason: stop.set())
     say = say_on_stderr(worker_id)
     try:
-        session = open_worker_session(list(connect), zenoh_config, stop, say)
-    except TransportError as e:
-        raise UserError(str(e)) from None
+        with user_errors(TransportError):
+            session = open_worker_session(list(connect), zenoh_config, stop, say)
     except StopRequested:
         return
     with session:

@@ -13,6 +13,7 @@ version (``pack_with_blobs``) instead of being packed again per reply.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -235,7 +236,7 @@ def encode_stats(run: str, report: WorkerReport) -> bytes:
         "worker": report.worker,
         "env_steps": int(report.env_steps),
         "agent_steps": int(report.agent_steps),
-        "episodes": encode_episode_stats(report.episodes),
+        "episodes": dataclasses.asdict(report.episodes),
         "losses": plain_numbers(report.losses),
         "messages_attempted": int(report.messages_attempted),
         "messages_lost": int(report.messages_lost),
@@ -253,11 +254,6 @@ def decode_stats(data: bytes, run: str, key_worker: str) -> WorkerReport:
         decode_episode_stats(wire.typed(m, "episodes", dict)), wire.numbers(m.get("losses"), "losses"),
         wire.count(m, "messages_attempted"), wire.count(m, "messages_lost"),
     )
-
-
-def encode_episode_stats(stats: EpisodeStats) -> dict:
-    return {"count": stats.count, "return_mean": stats.return_mean, "return_m2": stats.return_m2,
-            "length_sum": stats.length_sum, "metric_sums": stats.metric_sums, "metric_counts": stats.metric_counts}
 
 
 def decode_episode_stats(m: dict) -> EpisodeStats:

@@ -53,6 +53,7 @@ class ParameterServerProcess:
         self.core, self.session, self.keys, self.out = core, session, RunKeys(run), out
         self.log = RunLog(out, cfg.train.max_steps, cfg.to_dict(), progress,
                           **{name: int(counters.get(name, 0)) for name in ("env_steps", "agent_steps", "episodes")})
+        core.follow_progress(self.log.env_steps)  # a resumed run's first pushes already get its lr
         self.requests: queue.Queue = queue.Queue()
         self.events: queue.Queue = queue.Queue()
         self.stop_requested = threading.Event()

@@ -105,12 +105,13 @@ def train_one(run: Run, episodes: int, logs: Path) -> dict:
     if result_file.is_file():
         return json.loads(result_file.read_text()) | {"reused": True}
     log = logs / f"{run.run_dir.name}.log"
+    command = run.command()
     start = time.monotonic()
-    run_command(run.command(), log)
+    run_command(command, log)
     wall = time.monotonic() - start
     metric = KEY_METRIC.get(run.env)
     result = {"env": run.env, "algorithm": run.algorithm, "seed": run.seed, "budget": run.budget,
-              "run": str(run.run_dir), "wall_s": wall, "command": run.command(),
+              "run": str(run.run_dir), "wall_s": wall, "command": command,
               "final": final_window(run.run_dir, run.budget, metric)}
     if run.algorithm in OURS:
         result["greedy"] = json.loads(run_command([*A3C2, "eval", str(run.run_dir), "--episodes", str(episodes),

@@ -18,12 +18,16 @@ import numpy as np
 
 from envs.core import StepResult
 from envs.mpe_native_core import NUM_MOVES, Body, MPECore, refuse_unported
+from envs.oracle_poc import best_assignment
 
 # reward="mpe2": mpe2's local_ratio mix; "team_sum": the original MPE's (the paper's) team reward.
 REWARDS = ("mpe2", "team_sum")
 AGENT_SIZE = 0.15
 CAPTURE_RADIUS = 0.1  # mpe2's Scenario.CAPTURE_RADIUS
 DIM_C = 2
+# Beyond this many agents the least-travel pairing (over N! pairings) is not computed, and the
+# assignment metric is left out.
+ASSIGNMENT_MAX_N = 6
 
 
 def check_reward(reward: str) -> None:
@@ -31,13 +35,29 @@ def check_reward(reward: str) -> None:
         raise ValueError(f"mpe-spread: reward must be one of {', '.join(REWARDS)}, got {reward!r}")
 
 
-def spread_metrics(n: int, mean: float, final: float, collisions: int, steps: int, occupied: int) -> dict:
+def least_travel(distances: np.ndarray) -> np.ndarray | None:
+    """[B, N]: each agent's landmark in the pairing with the least summed distance, from
+    distances [B, agents, landmarks]; None above ASSIGNMENT_MAX_N agents."""
+    return best_assignment(distances) if distances.shape[1] <= ASSIGNMENT_MAX_N else None
+
+
+def spread_metrics(n: int, mean: float, final: float, collisions: int, steps: int, occupied: int,
+                   assignment_optimal: bool | None = None) -> dict:
     """Every reading of Table 2's Cooperative Navigation numbers, from one episode's counts (both
-    backends build their record here, so they agree by construction)."""
-    return {"min_dist_sum": mean, "final_min_dist_sum": final,
-            "min_dist_per_landmark": mean / n, "final_min_dist_per_landmark": final / n,
-            "collisions": collisions, "collisions_benchmark": steps * n + 2 * collisions,
-            "occupied_final": occupied}
+    backends build their record here, so they agree by construction).
+
+    ``assignment_optimal``: whether every agent ends nearest to its landmark of the least-travel
+    pairing from the episode's start. A team that learned a fixed pairing (agent i always takes
+    the same landmark, whatever the layout) scores about 1/N! on it, one that assigns the
+    landmarks by the layout close to 1.
+    """
+    record = {"min_dist_sum": mean, "final_min_dist_sum": final,
+              "min_dist_per_landmark": mean / n, "final_min_dist_per_landmark": final / n,
+              "collisions": collisions, "collisions_benchmark": steps * n + 2 * collisions,
+              "occupied_final": occupied}
+    if assignment_optimal is not None:
+        record["assignment_optimal"] = float(assignment_optimal)
+    return record
 
 
 class SpreadCore(MPECore):
@@ -76,6 +96,7 @@ class SpreadCore(MPECore):
         self._min_dist_total = np.zeros(num_envs)
         self._min_dist_final = np.zeros(num_envs)
         self._collisions = np.zeros(num_envs, np.int64)
+        self._pairing = np.zeros((num_envs, N), np.int64)  # least-travel landmark of each agent
         self.reset_copies(np.arange(num_envs))
 
     def _draw(self, idx, rngs):
@@ -86,11 +107,17 @@ class SpreadCore(MPECore):
         self._min_dist_total[idx] = 0.0
         self._min_dist_final[idx] = 0.0
         self._collisions[idx] = 0
+        pairing = least_travel(self._agent_landmark()[:, :, idx].transpose(2, 0, 1))
+        if pairing is not None:
+            self._pairing[idx] = pairing
+
+    def _agent_landmark(self) -> np.ndarray:
+        """[agents, landmarks, B]: every agent's distance to every landmark, now."""
+        return self.distance(self.pos[: self.N][:, None], self.pos[self.N:][None, :])
 
     def _closest(self) -> np.ndarray:
         """[landmarks, B]: the closest agent's distance to each landmark (mpe2's min(dists))."""
-        agents, landmarks = self.pos[: self.N], self.pos[self.N:]
-        return self.distance(agents[:, None], landmarks[None, :]).min(axis=0)
+        return self._agent_landmark().min(axis=0)
 
     def step(self, actions):
         self._move(np.asarray(actions).T % NUM_MOVES)
@@ -133,5 +160,10 @@ class SpreadCore(MPECore):
             final[steps == 0] = np.ascontiguousarray(closest[:, steps == 0].T).sum(axis=1)
         mean = np.where(steps > 0, self._min_dist_total[idx] / np.maximum(steps, 1), final)
         occupied = (closest < CAPTURE_RADIUS).sum(axis=0)
-        return [spread_metrics(self.N, m, f, c, n, o) for m, f, c, n, o in zip(
-            mean.tolist(), final.tolist(), self._collisions[idx].tolist(), steps.tolist(), occupied.tolist())]
+        optimal = [None] * len(idx)
+        if self.N <= ASSIGNMENT_MAX_N:
+            nearest = self._agent_landmark()[:, :, idx].argmin(axis=1).T  # [copies, agents]
+            optimal = (nearest == self._pairing[idx]).all(axis=1).tolist()
+        return [spread_metrics(self.N, m, f, c, n, o, a) for m, f, c, n, o, a in zip(
+            mean.tolist(), final.tolist(), self._collisions[idx].tolist(), steps.tolist(), occupied.tolist(),
+            optimal)]

@@ -20,7 +20,8 @@
   step) with distance < sum of sizes (0.3), after each step; ``collisions_benchmark``: what
   summing MADDPG's ``benchmark_data`` over steps and agents gives (every agent collides with
   itself: steps * N + 2 * collisions); ``occupied_final``: landmarks with an agent within 0.1
-  after the last step |
+  after the last step; ``assignment_optimal`` (N <= 6): 1 if every agent ends nearest to its
+  landmark of the least-summed-distance pairing at the episode's start, else 0 |
 
 Scenario arguments (``curriculum``, ``num_agent_neighbors``, ...) pass through to mpe2.
 """
@@ -32,7 +33,7 @@ import numpy as np
 from mpe2.simple_spread.simple_spread import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter
-from envs.mpe_native_spread import CAPTURE_RADIUS, check_reward, spread_metrics
+from envs.mpe_native_spread import CAPTURE_RADIUS, check_reward, least_travel, spread_metrics
 
 
 class SpreadEnv(MPEAdapter):
@@ -59,6 +60,8 @@ class SpreadEnv(MPEAdapter):
         self._min_dist_total = 0.0
         self._collisions = 0
         self._last = None
+        pairing = least_travel(self._agent_landmark()[None])
+        self._pairing = None if pairing is None else pairing[0]
 
     def _after_step(self) -> None:
         min_dist_sum, collisions = self._now()
@@ -76,11 +79,15 @@ class SpreadEnv(MPEAdapter):
         team = len(self.possible_agents) * (0.0 - min_dist_sum) - 2.0 * pairs
         return {a: team for a in acted}
 
-    def _closest(self) -> np.ndarray:
-        """[landmarks]: the closest agent's distance to each landmark, now (mpe2's formula)."""
+    def _agent_landmark(self) -> np.ndarray:
+        """[agents, landmarks]: every agent's distance to every landmark, now (mpe2's formula)."""
         pos = np.array([a.state.p_pos for a in self.world.agents])
         landmarks = np.array([lm.state.p_pos for lm in self.world.landmarks])
-        return np.sqrt(np.sum(np.square(pos[:, None, :] - landmarks[None, :, :]), axis=-1)).min(axis=0)
+        return np.sqrt(np.sum(np.square(pos[:, None, :] - landmarks[None, :, :]), axis=-1))
+
+    def _closest(self) -> np.ndarray:
+        """[landmarks]: the closest agent's distance to each landmark, now."""
+        return self._agent_landmark().min(axis=0)
 
     def _now(self) -> tuple[float, int]:
         """(sum over landmarks of the closest agent's distance, colliding agent pairs), now.
@@ -98,6 +105,7 @@ class SpreadEnv(MPEAdapter):
         final = self._last[0] if self._last is not None else self._now()[0]
         mean = self._min_dist_total / self._steps if self._steps else final
         occupied = int((self._closest() < CAPTURE_RADIUS).sum())
+        optimal = None if self._pairing is None else bool((self._agent_landmark().argmin(axis=1) == self._pairing).all())
         return spread_metrics(len(self.possible_agents), float(mean), float(final), int(self._collisions),
-                              self._steps, occupied)
+                              self._steps, occupied, optimal)
 

@@ -83,17 +83,18 @@ def _actions(core, moves: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(moves.T).astype(np.int64)
 
 
-def spread_oracle(core) -> np.ndarray:
+def spread_oracle(core, pairing: np.ndarray | None = None) -> np.ndarray:
     """Agents take the landmarks by the assignment with the least summed distance (over the N!
-    pairings, from where each agent would coast to) and steer to them."""
+    pairings, from where each agent would coast to) and steer to them, each re-planning around
+    the others' paths. ``pairing`` [B, N] fixes the landmark of each agent instead."""
     n = core.N
     agents = np.arange(n)
-    coast = core.pos[:n] + core.vel[:n] * (DT + DT * (1 - DAMPING) / DAMPING)
-    d = core.distance(coast[:, None], core.pos[n:][None])  # [agents, landmarks, B]
-    target = best_assignment(d.transpose(2, 0, 1))  # [B, N]
-    goal = core.pos[n + target.T, :, np.arange(core.num_envs)[None, :]].transpose(0, 2, 1)  # [N, 2, B]
+    if pairing is None:
+        coast = core.pos[:n] + core.vel[:n] * (DT + DT * (1 - DAMPING) / DAMPING)
+        d = core.distance(coast[:, None], core.pos[n:][None])  # [agents, landmarks, B]
+        pairing = best_assignment(d.transpose(2, 0, 1))
     paths = rollouts(core, agents)  # [S, N, T, 2, B]
-    cost = core.N * miss(paths, _apart(goal, 2 * AGENT_SIZE + SPREAD_GAP))  # team_sum: N x distance
+    cost = core.N * miss(paths, spread_goals(core, pairing))  # team_sum: N x distance
     plans = cost.argmin(axis=0)  # [N, B]
     cols = np.arange(core.num_envs)
     for _ in range(2):  # each agent in turn re-plans around the others' chosen paths
@@ -106,6 +107,12 @@ def spread_oracle(core) -> np.ndarray:
                     touching += (d2 < (2 * AGENT_SIZE) ** 2).sum(axis=1)
             plans[i] = (cost[:, i] + SPREAD_TOUCH * touching).argmin(axis=0)
     return _actions(core, _plans(HORIZON)[plans, 0])
+
+
+def spread_goals(core, target: np.ndarray) -> np.ndarray:
+    """[N, 2, B]: agent i's landmark ``target[b, i]`` in each copy, pairs too close pushed apart."""
+    goal = core.pos[core.N + target.T, :, np.arange(core.num_envs)[None, :]].transpose(0, 2, 1)
+    return _apart(goal, 2 * AGENT_SIZE + SPREAD_GAP)
 
 
 def _apart(goal: np.ndarray, gap: float) -> np.ndarray:

@@ -10,7 +10,9 @@ reference, not a bound: a better protocol may exist.
 
 A team is ``team(core) -> actions [B, J] int64``, called before every step, the same shape as
 an oracle; the core is read only through ``observe()`` and the episode clock ``t`` (to know
-when a copy has started a new episode, as the channel's rc_initial tells a learned agent).
+when a copy has started a new episode, as the channel's rc_initial tells a learned agent), or,
+for mpe-spread, through what each agent's own observation holds (its position and velocity,
+every landmark's position).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from envs.grid_moves import MOVES
+from envs.oracle_mpe import spread_goals, steer
 from envs.oracle_poc import RIGHT, STAY, UP, step_toward, torus_offset
 
 
@@ -75,4 +78,28 @@ class HiddenRewardSearchTeam:
         return np.where(self.size == 1, STAY, actions).astype(np.int64)
 
 
-SCRIPTED_TEAMS = {"hidden-reward": HiddenRewardSearchTeam}
+class SpreadFixedPairingTeam:
+    """Agent i always takes landmark i, whatever the layout, and steers there as the oracle does.
+
+    This is the policy a team of per-agent networks (``--sharing agent``) settles on when it
+    breaks its symmetry without learning to assign the landmarks by the layout, steered well. Each agent reads only its own observation (its position and velocity, every
+    landmark); the steering is the oracle's plan on mpe2's integration (``envs.oracle_mpe.steer``),
+    and two landmarks closer than two agents are covered from a little off, as by the oracle.
+    Unlike the oracle, an agent does not re-plan around the others' paths: it cannot see their
+    velocities.
+
+    Measured (``a3c2 bounds --preset mpe-spread --policy scripted --episodes 1000``): min_dist_sum
+    0.78 per step (the oracle 0.56), 0.18 after the last step, 2.68 touching pairs an episode.
+    Even re-planning around the others' paths, a fixed pairing stays at 0.71 per step
+    (``spread_oracle(core, pairing)``): it walks to landmarks another agent was closer to.
+    """
+
+    def __init__(self, core):
+        self.pairing = np.broadcast_to(np.arange(core.N), (core.num_envs, core.N))
+
+    def __call__(self, core) -> np.ndarray:
+        moves = steer(core, np.arange(core.N), spread_goals(core, self.pairing))  # [N, B]
+        return np.ascontiguousarray(moves.T).astype(np.int64)
+
+
+SCRIPTED_TEAMS = {"hidden-reward": HiddenRewardSearchTeam, "mpe-spread": SpreadFixedPairingTeam}

@@ -8,6 +8,7 @@ native port is held to it step for step in tests/test_mpe_native.py.
 
 from __future__ import annotations
 
+import itertools
 import warnings
 
 import numpy as np
@@ -283,6 +284,28 @@ def test_spread_metrics_and_reward_by_hand():
     occupied = env.episode_metrics()["occupied_final"]
     assert occupied >= 1 and occupied == int((np.linalg.norm(
         np.array([a.state.p_pos for a in w.agents])[:, None] - lms[None], axis=-1).min(axis=0) < 0.1).sum())
+
+
+@pytest.mark.parametrize("backend", ["mpe2", "native"])
+def test_spread_assignment_metric_against_every_pairing_by_hand(backend):
+    for seed in range(6):
+        env = envs.make("mpe-spread", backend=backend)
+        env.reset(seed=seed)
+        world = env.world if backend == "mpe2" else None
+        if world is not None:
+            pos = np.array([a.state.p_pos for a in world.agents])
+            lms = np.array([lm.state.p_pos for lm in world.landmarks])
+        else:
+            pos, lms = env.core.pos[:3, :, 0].copy(), env.core.pos[3:, :, 0].copy()
+        d = np.linalg.norm(pos[:, None] - lms[None], axis=-1)  # [agent, landmark] at the start
+        best = min(itertools.permutations(range(3)), key=lambda p: sum(d[i, p[i]] for i in range(3)))
+        for pairing, expected in ((best, 1.0), (best[1:] + best[:1], 0.0)):
+            for i, lm in enumerate(pairing):  # agent i onto its landmark of ``pairing``
+                if world is not None:
+                    world.agents[i].state.p_pos = lms[lm].copy()
+                else:
+                    env.core.pos[i, :, 0] = lms[lm]
+            assert env.episode_metrics()["assignment_optimal"] == expected
 
 
 def test_speaker_listener_metrics_by_hand():

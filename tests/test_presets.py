@@ -41,10 +41,11 @@ def test_presets_keep_table1_architecture_and_fit_two_cores(name):
     assert cfg.train.workers <= 2 and cfg.train.lr in (1e-3, 2e-3)
     # Every value that departs from the paper is recorded beside it, and a measured result is there.
     row = preset_row(name)
-    assert set(row["paper"]) <= {"gamma", "lr", "workers", "envs_per_worker", "t_max", "centralized_critic", "lr_schedule"}
+    assert set(row["paper"]) <= {"gamma", "lr", "workers", "envs_per_worker", "t_max", "centralized_critic", "lr_schedule",
+                                 "entropy_beta"}
     paper_cfg = config_from_preset(name, paper=True).check()
     assert not paper_cfg.model.centralized_critic and paper_cfg.train.t_max == 25
-    assert paper_cfg.train.lr_schedule == "constant"
+    assert paper_cfg.train.lr_schedule == "constant" and paper_cfg.train.entropy_beta == 0.01
     assert row["expected"] and "TBD" not in row["expected"]
 
 

@@ -11,8 +11,9 @@ from click.testing import CliRunner
 from a3c2.cli import main
 from a3c2.policy_bounds import measure
 from envs.hidden_reward import HiddenRewardCore
+from envs.mpe_native_spread import SpreadCore
 from envs.oracle_poc import DOWN, LEFT, RIGHT, STAY
-from envs.scripted_teams import HiddenRewardSearchTeam
+from envs.scripted_teams import HiddenRewardSearchTeam, SpreadFixedPairingTeam
 
 
 def hidden_reward_copy(goal, positions) -> HiddenRewardCore:
@@ -84,3 +85,38 @@ def test_bounds_command_lists_the_scripted_team_where_the_env_has_one():
     assert list(json.loads(res.output)) == ["random", "scripted", "oracle"]
     res = CliRunner().invoke(main, ["bounds", "--preset", "navigation", "--episodes", "4", "--json"])
     assert list(json.loads(res.output)) == ["random", "oracle"]
+
+
+# --- mpe-spread: a fixed pairing ----------------------------------------------------------------
+def test_spread_team_takes_landmark_i_for_agent_i_whatever_the_layout():
+    core = SpreadCore(num_envs=32, reward="team_sum")
+    core.reset_copies(np.arange(32), list(range(32)))
+    team = SpreadFixedPairingTeam(core)
+    for _ in range(25):
+        core.step(team(core))
+    agents, landmarks = core.pos[:3], core.pos[3:]
+    d = np.sqrt(np.square(agents[:, None] - landmarks[None]).sum(axis=2))  # [agent, landmark, B]
+    assert (d.argmin(axis=1) == np.arange(3)[:, None]).mean() > 0.9  # agent i ends at landmark i
+    # The same layout seen from a pairing other than the least-travel one: the metric says so.
+    optimal = [m["assignment_optimal"] for m in core.episodes_metrics(np.arange(32))]
+    assert sum(optimal) < 16
+
+
+def test_spread_team_reads_its_own_observation_only():
+    # Two copies that differ only in another agent's velocity (which no agent observes) act alike.
+    core = SpreadCore(num_envs=2, reward="team_sum")
+    core.reset_copies(np.arange(2), [3, 3])
+    core.vel[1, :, 1] = [0.5, -0.5]
+    obs = core.observe()  # [B, agent, features]
+    assert np.array_equal(obs[0, 0], obs[1, 0]) and not np.array_equal(obs[0, 1], obs[1, 1])
+    acts = SpreadFixedPairingTeam(core)(core)
+    assert acts[0, 0] == acts[1, 0]
+
+
+def test_spread_fixed_pairing_lies_between_random_and_the_oracle():
+    kw = {"reward": "team_sum"}
+    rand, scripted, oracle = (measure("mpe-spread", p, 160, seed=5, **kw) for p in ("random", "scripted", "oracle"))
+    assert oracle["env/min_dist_sum"] < scripted["env/min_dist_sum"] < rand["env/min_dist_sum"]
+    assert scripted["env/final_min_dist_sum"] < 0.4 < rand["env/final_min_dist_sum"]
+    # A fixed pairing is the least-travel one in about 1 of the 3! layouts; the oracle's mostly is.
+    assert scripted["env/assignment_optimal"] < 0.35 < 0.6 < oracle["env/assignment_optimal"]

@@ -96,7 +96,8 @@ class SpreadCore(MPECore):
         self._min_dist_total = np.zeros(num_envs)
         self._min_dist_final = np.zeros(num_envs)
         self._collisions = np.zeros(num_envs, np.int64)
-        self._pairing = np.zeros((num_envs, N), np.int64)  # least-travel landmark of each agent
+        # Each agent's landmark in the least-travel pairing (None: too many agents to pair).
+        self._pairing = np.zeros((num_envs, N), np.int64) if N <= ASSIGNMENT_MAX_N else None
         self.reset_copies(np.arange(num_envs))
 
     def _draw(self, idx, rngs):
@@ -107,9 +108,8 @@ class SpreadCore(MPECore):
         self._min_dist_total[idx] = 0.0
         self._min_dist_final[idx] = 0.0
         self._collisions[idx] = 0
-        pairing = least_travel(self._agent_landmark()[:, :, idx].transpose(2, 0, 1))
-        if pairing is not None:
-            self._pairing[idx] = pairing
+        if self._pairing is not None:
+            self._pairing[idx] = least_travel(self._agent_landmark()[:, :, idx].transpose(2, 0, 1))
 
     def _agent_landmark(self) -> np.ndarray:
         """[agents, landmarks, B]: every agent's distance to every landmark, now."""
@@ -161,7 +161,7 @@ class SpreadCore(MPECore):
         mean = np.where(steps > 0, self._min_dist_total[idx] / np.maximum(steps, 1), final)
         occupied = (closest < CAPTURE_RADIUS).sum(axis=0)
         optimal = [None] * len(idx)
-        if self.N <= ASSIGNMENT_MAX_N:
+        if self._pairing is not None:
             nearest = self._agent_landmark()[:, :, idx].argmin(axis=1).T  # [copies, agents]
             optimal = (nearest == self._pairing[idx]).all(axis=1).tolist()
         return [spread_metrics(self.N, m, f, c, n, o, a) for m, f, c, n, o, a in zip(

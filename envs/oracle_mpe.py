@@ -78,7 +78,7 @@ def steer(core, agents: np.ndarray, target: np.ndarray, squared: bool = False) -
     return first_moves(miss(rollouts(core, agents), target, squared))
 
 
-def _actions(core, moves: np.ndarray) -> np.ndarray:
+def moves_to_actions(core, moves: np.ndarray) -> np.ndarray:
     """[B, J] int64 from moves [J, B] (a move is also the action that says word 0)."""
     return np.ascontiguousarray(moves.T).astype(np.int64)
 
@@ -106,7 +106,7 @@ def spread_oracle(core, pairing: np.ndarray | None = None) -> np.ndarray:
                     d2 = np.square(paths[:, i] - other[None]).sum(axis=2)  # [S, T, B]
                     touching += (d2 < (2 * AGENT_SIZE) ** 2).sum(axis=1)
             plans[i] = (cost[:, i] + SPREAD_TOUCH * touching).argmin(axis=0)
-    return _actions(core, _plans(HORIZON)[plans, 0])
+    return moves_to_actions(core, _plans(HORIZON)[plans, 0])
 
 
 def spread_goals(core, target: np.ndarray) -> np.ndarray:
@@ -143,7 +143,7 @@ def reference_oracle(core) -> np.ndarray:
     """Each agent is told its own goal (the landmark the other agent sees) and steers to it."""
     own = core.goal[[1, 0]]  # agent i's goal is the other agent's goal_b
     goal = core.pos[2 + own, :, np.arange(core.num_envs)[None, :]]  # [2, B, 2]
-    return _actions(core, steer(core, np.arange(2), goal.transpose(0, 2, 1)))
+    return moves_to_actions(core, steer(core, np.arange(2), goal.transpose(0, 2, 1)))
 
 
 def _greedy(core, agents: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -185,7 +185,7 @@ def tag_oracle(core, lookahead: int = TAG_LOOKAHEAD) -> np.ndarray:
     for h in range(lookahead):
         score += trial.step(actions).rewards[:, 0]
         prey = np.repeat(trial.pos[k][None], k, axis=0)
-        actions = _actions(trial, _greedy(trial, np.arange(k), prey))
+        actions = moves_to_actions(trial, _greedy(trial, np.arange(k), prey))
     gap = trial.distance(trial.pos[k][None], trial.pos[:k]).sum(axis=0)
     score -= TAG_CLOSING * gap
     return moves[score.reshape(b, m).argmax(axis=1)]
@@ -199,4 +199,4 @@ def tag_duel_scripted(core) -> np.ndarray:
     moves = np.empty((k + 1, core.num_envs), np.int64)
     moves[:k] = _greedy(core, np.arange(k), prey)
     moves[k] = EvadeNearestPredator(core.L, k).batch(core._prey_obs_t().astype(np.float32).T)
-    return _actions(core, moves)
+    return moves_to_actions(core, moves)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from envs.grid_moves import MOVES
-from envs.oracle_mpe import spread_goals, steer
+from envs.oracle_mpe import moves_to_actions, spread_goals, steer
 from envs.oracle_poc import RIGHT, STAY, UP, step_toward, torus_offset
 
 
@@ -98,8 +98,7 @@ class SpreadFixedPairingTeam:
         self.pairing = np.broadcast_to(np.arange(core.N), (core.num_envs, core.N))
 
     def __call__(self, core) -> np.ndarray:
-        moves = steer(core, np.arange(core.N), spread_goals(core, self.pairing))  # [N, B]
-        return np.ascontiguousarray(moves.T).astype(np.int64)
+        return moves_to_actions(core, steer(core, np.arange(core.N), spread_goals(core, self.pairing)))
 
 
 SCRIPTED_TEAMS = {"hidden-reward": HiddenRewardSearchTeam, "mpe-spread": SpreadFixedPairingTeam}

@@ -1,24 +1,9 @@
-"""A3C2 from Python: configure, train, evaluate and act on any PettingZoo ParallelEnv.
-
-    from a3c2 import api
-
-    cfg = api.make_config(env="my_env:make", comm_channels=4, max_steps=200_000)
-    api.train(cfg, "runs/mine")                    # threads of this process; processes=True: server + workers
-    print(api.evaluate("runs/mine", episodes=100))  # what `a3c2 eval runs/mine --json` prints
-    policy = api.load_policy("runs/mine")           # obs dict -> actions dict, the messages kept between steps
-    obs, _ = env.reset(seed=0)
-    while env.agents:
-        obs, rewards, terminations, truncations, infos = env.step(policy.act(obs))
-
-``env`` is a callable that returns a ParallelEnv (a module-level function or class) or its
-import path ``"package.module:factory"``; the run's config.json records the path, so ``a3c2
-eval``, ``deploy`` and ``render`` work on the run directory wherever the path imports (a factory
-defined in the script being run is ``"__main__:..."``: fine in this process, not for worker
-processes or a later CLI command). A run directory written here is the CLI's.
-"""
+"""A3C2 from Python: configure, train, evaluate and act on any PettingZoo ParallelEnv (README.md,
+"Your own environment": an example that runs as written, and how ``env`` is recorded)."""
 
 from __future__ import annotations
 
+from contextlib import closing
 from pathlib import Path
 
 import numpy as np
@@ -101,13 +86,10 @@ def load_policy(run_dir, greedy: bool = True, seed: int = 0, p_loss: float | Non
     """The trained team of ``run_dir`` acting in one environment: ``policy.act(obs) -> actions``,
     ``policy.reset()`` at each episode start (see ``a3c2.team_policy``)."""
     cfg, team, _ = _load(run_dir, p_loss, noise, p_jumble)
-    env = envs.make(cfg.env.name, **cfg.env.kwargs)
-    try:
+    with closing(envs.make(cfg.env.name, **cfg.env.kwargs)) as env:
         agents = list(env.possible_agents)
         obs_dims = [int(np.prod(env.observation_space(a).shape)) for a in agents]
         graph_roles = contract.graph_roles(env)
-    finally:
-        env.close()
     return TeamPolicy(cfg, team, agents, obs_dims, graph_roles, greedy=greedy, seed=seed)
 
 

@@ -1,21 +1,5 @@
-"""The communication channel shared by training (on tensors, differentiable) and deployment.
-
-A message sent by agent s at step t reaches agent r at step t + 1 through, in order:
-1. topology: does r hear s at all (broadcast, the environment's graph at the receiving step
-   t + 1, as the paper's reference reads it, or unicast s -> s + 1);
-2. loss: dropped with probability p_loss; dropped messages and absent senders deliver rc_initial;
-3. noise: N(0, sigma) added to the content of what is delivered, one draw per sender and step on
-   all its channels (the paper's) or one per receiver, sender and channel;
-4. jumble: with probability p_jumble a delivered slot holds the sum (or mean) of all the receiver
-   got instead of its sender's message, decided per slot (the paper's) or once per receiver.
-The receiver's input is fixed slots (one per possible sender, in agent order, skipping itself),
-one slot per neighbour role of the environment's graph (``receive="roles"``: traffic's car
-before, car after and crossing car, as the reference feeds its cars), or an aggregate (sum or
-mean of what arrived), which copes with any team size.
-
-Random draws (``draw``, numpy) are separate from the differentiable mapping (``receive``,
-torch), so the trainer can replay exactly the draws its rollout used.
-"""
+"""The communication channel shared by training (on tensors, differentiable) and deployment:
+topology, loss, noise and jumble, in that order (docs/INTERNALS.md, "a3c2/channel.py")."""
 
 from __future__ import annotations
 
@@ -144,9 +128,7 @@ class Channel:
         # Per-receiver output slot k of sender s is meant for receiver others[s, k]; this maps
         # (s, r) back to k, with the diagonal pointing at an extra zero slot.
         to_k = np.full((num_agents, num_agents), num_agents - 1, dtype=np.int64)
-        for s in range(num_agents):
-            for k, r in enumerate(others[s]):
-                to_k[s, r] = k
+        to_k[np.arange(num_agents)[:, None], others] = np.arange(num_agents - 1)
         self._to_k = torch.from_numpy(to_k)
 
     def receive(self, sent: torch.Tensor, delivered: torch.Tensor, noise: torch.Tensor | None = None,
@@ -199,10 +181,8 @@ class Channel:
 
     def receive_draws(self, sent: torch.Tensor, draws: ChannelDraws) -> torch.Tensor:
         """``receive`` for one step's numpy draws (acting: the rollout, deployment, a policy)."""
-        as_t = torch.from_numpy
-        return self.receive(sent, as_t(draws.delivered), None if draws.noise is None else as_t(draws.noise),
-                            None if draws.jumbled is None else as_t(draws.jumbled),
-                            None if draws.roles is None else as_t(draws.roles))
+        drawn = (draws.delivered, draws.noise, draws.jumbled, draws.roles)
+        return self.receive(sent, *(None if a is None else torch.from_numpy(a) for a in drawn))
 
     def _by_role(self, content: torch.Tensor, delivered: torch.Tensor, roles: torch.Tensor) -> torch.Tensor:
         """[..., Jr, R*CC]: slot k holds what the receiver's role-k neighbour sent (summed if two

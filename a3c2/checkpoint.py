@@ -1,29 +1,6 @@
-"""Checkpoints: a directory holding a tensor file (every tensor: parameters and optimizer state
-under flat names such as ``params/<group>/<name>`` and ``adam/<group>/<name>/exp_avg``) and
-``meta.json`` (config, version, counters, env name... whatever the caller passes, plus the name,
-size and sha256 of the tensor file and the tensors' shapes). ``meta.json`` is the checkpoint:
-the loader reads the tensor file it names, and nothing else.
-
-There are two tensor files, ``model.safetensors`` and ``model.alt.safetensors``, used in turn
-(double buffering): a save writes the one the current ``meta.json`` does *not* name, then
-replaces ``meta.json`` to name it. Each file is written atomically (temp file in the same
-directory, fsync, ``os.replace``, fsync of the directory), so a crash (SIGKILL, power loss) at
-any instant leaves one of:
-
-* a stray temp file: ignored by the loader, removed by the next save;
-* the other tensor file rewritten, ``meta.json`` not yet replaced: ``meta.json`` still names
-  the previous tensor file, which no save touched, so the previous checkpoint loads whole;
-* ``meta.json`` replaced: the new checkpoint loads whole.
-
-The loader therefore always finds the last complete checkpoint. The file the current
-``meta.json`` does not name is the checkpoint before it (the next save overwrites it). The first
-save writes ``model.safetensors``, which exists from then on.
-
-Loading never runs code: safetensors parses a header and raw bytes, the rest is JSON. The
-tensor bytes are read once, hashed, and parsed from that same buffer, so what was verified is
-what is loaded; a tensor file that does not match ``meta.json`` (edited, truncated, swapped) is
-a CheckpointError, never tensors mixed with another save's counters.
-"""
+"""Checkpoints: a tensor file (safetensors) and ``meta.json``, saved so that a crash at any instant
+leaves the last complete checkpoint (docs/INTERNALS.md, "a3c2/checkpoint.py"; the files:
+docs/PROTOCOL.md, "Checkpoints")."""
 
 from __future__ import annotations
 
@@ -59,14 +36,16 @@ def save_checkpoint(directory: str | os.PathLike, tensors: Mapping[str, np.ndarr
     data = safetensors.numpy.save(arrays)
     target = _free_tensor_file(directory)
     # Serialize the JSON before touching the disk, so bad meta cannot leave new tensors behind.
-    document = _meta_document(target, data, arrays, meta)
+    record = {"file": target, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest(),
+              "shapes": _shapes(arrays)}
+    document = {"format": FORMAT, "format_version": FORMAT_VERSION, "tensors": record, "meta": meta}
     # allow_nan: a counter such as "mean return" is NaN before the first episode; Python's json
     # writes and reads it back exactly, and a checkpoint must not fail over it.
     meta_text = json.dumps(document, indent=2, sort_keys=True, allow_nan=True, default=_numpy_scalar)
     for stale in directory.glob(f"{_TEMP_PREFIX}*"):  # left by a save that crashed; only ours are touched
         stale.unlink(missing_ok=True)
-    _write_atomically(directory / target, data)
-    _write_atomically(directory / META_FILE, meta_text.encode())
+    write_atomically(directory / target, data)
+    write_atomically(directory / META_FILE, meta_text.encode())
 
 
 def load_checkpoint(directory: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -96,15 +75,14 @@ def _parse_tensors(directory: Path, data: bytes, record: Mapping[str, Any]) -> d
     except Exception as error:  # the hash matched, so this is a file we wrote badly
         raise CheckpointError(f"{directory / record['file']} is not valid safetensors: {error}") from None
     shapes = record["shapes"]
-    found = {name: {"dtype": a.dtype.name, "shape": list(a.shape)} for name, a in tensors.items()}
+    found = _shapes(tensors)
     if found != dict(shapes):
         differing = sorted(set(found) ^ set(shapes)) or sorted(n for n in found if found[n] != shapes[n])
         raise CheckpointError(f"{directory}: tensors do not match the shapes in {META_FILE} (first: {differing[0]})")
     return tensors
 
 
-# ---------------------------------------------------------------------------------------------
-# Writing
+# --- Writing -------------------------------------------------------------------------------------
 
 
 def _free_tensor_file(directory: Path) -> str:
@@ -116,18 +94,9 @@ def _free_tensor_file(directory: Path) -> str:
     return ALT_TENSOR_FILE if current == TENSOR_FILE else TENSOR_FILE
 
 
-def _meta_document(file: str, data: bytes, arrays: Mapping[str, np.ndarray], meta: dict[str, Any]) -> dict[str, Any]:
-    return {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "tensors": {
-            "file": file,
-            "bytes": len(data),
-            "sha256": hashlib.sha256(data).hexdigest(),
-            "shapes": {name: {"dtype": a.dtype.name, "shape": list(a.shape)} for name, a in arrays.items()},
-        },
-        "meta": meta,
-    }
+def _shapes(arrays: Mapping[str, np.ndarray]) -> dict[str, dict[str, Any]]:
+    """The ``shapes`` record of meta.json: each tensor's dtype and shape."""
+    return {name: {"dtype": a.dtype.name, "shape": list(a.shape)} for name, a in arrays.items()}
 
 
 def _numpy_scalar(value: Any) -> Any:
@@ -137,7 +106,7 @@ def _numpy_scalar(value: Any) -> Any:
     raise TypeError(f"meta value of type {type(value).__name__} is not JSON-serializable")
 
 
-def _write_atomically(path: Path, data: bytes) -> None:
+def write_atomically(path: Path, data: bytes) -> None:
     """Replace ``path`` with ``data`` so that a reader sees the old file or the new, whole."""
     fd, temp = tempfile.mkstemp(dir=path.parent, prefix=f"{_TEMP_PREFIX}{path.name}.")
     try:
@@ -156,8 +125,7 @@ def _write_atomically(path: Path, data: bytes) -> None:
         os.close(fd)
 
 
-# ---------------------------------------------------------------------------------------------
-# Reading
+# --- Reading -------------------------------------------------------------------------------------
 
 
 def _read_bytes(path: Path) -> bytes:

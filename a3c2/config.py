@@ -1,11 +1,5 @@
-"""The one configuration tree of a run: checked once, saved as JSON with the run, sent to workers.
-
-Presets (``presets.toml``, one per row of the paper's Table 1) fill it; any flag overrides a
-preset value. ``Config.check()`` is the single place where a bad value becomes a ``ConfigError``.
-This file is also the source of the command line (``a3c2.cli.options``): every field of
-``SECTIONS`` and of ``DeployConfig`` is a flag named after it (or as its ``flag()`` says), with
-the docstring under it as its help and the choices of its ``Literal`` type.
-"""
+"""The one configuration tree of a run: checked once, saved as JSON with the run, sent to workers,
+and the source of the command line's flags (docs/INTERNALS.md, "a3c2/config.py")."""
 
 from __future__ import annotations
 
@@ -300,11 +294,6 @@ def deployment_from_file(path: Path) -> tuple[Config, DeployConfig]:
         raise ConfigError(f"--config {path}: {e}") from None
 
 
-def config_from_file(path: Path) -> Config:
-    """The config of ``deployment_from_file``, without its deploy options."""
-    return deployment_from_file(path)[0]
-
-
 def _named_row(path: Path, data: dict) -> tuple[str, dict]:
     """A TOML file's one table ``[name]``, or its bare keys as the table named after the file."""
     only = next(iter(data.values())) if len(data) == 1 else None
@@ -312,6 +301,19 @@ def _named_row(path: Path, data: dict) -> tuple[str, dict]:
     if "env" not in row:
         raise ConfigError(f"table {name!r} names no env (a registry name or package.module:factory)")
     return name, row
+
+
+def dotted_fields(tree: dict, whole: tuple[str, ...] = (), prefix: str = "") -> dict:
+    """A config tree as {"section.field": value}; a dict under a key in ``whole`` as JSON text."""
+    flat = {}
+    for key, value in tree.items():
+        if not isinstance(value, dict):
+            flat[f"{prefix}{key}"] = value
+        elif key in whole:
+            flat[f"{prefix}{key}"] = json.dumps(value, sort_keys=True)
+        else:
+            flat.update(dotted_fields(value, whole, f"{prefix}{key}."))
+    return flat
 
 
 def load_presets() -> dict[str, dict]:
@@ -391,9 +393,13 @@ def set_field(cfg: Config, dotted: str, value) -> None:
     setattr(target, attr, value)
 
 
+# What `a3c2 eval` and `a3c2 deploy` may change in a trained run's channel: its faults.
+FAULTS = ("p_loss", "noise", "p_jumble")
+
+
 def channel_overrides(cfg: Config, p_loss, noise, p_jumble) -> Config:
     """Apply evaluation-time channel overrides (None: keep the run's) to a loaded config."""
-    for name, value in (("p_loss", p_loss), ("noise", noise), ("p_jumble", p_jumble)):
+    for name, value in zip(FAULTS, (p_loss, noise, p_jumble)):
         if value is not None:
             setattr(cfg.channel, name, value)
     return cfg.check()

@@ -1,13 +1,5 @@
 """Drawing one frame of an episode: the world of each environment, the step, the return so far and
-the messages the agents sent at that step.
-
-Each environment has a drawer: a function ``(ax, world, messages)`` that draws the world onto a
-matplotlib Axes. ``world`` is a copy of the environment's numpy ``BatchedCore`` (one copy, index
-0) at that frame, so a drawer reads the core's own arrays (``world.pos``, ``world.beacons``) and
-may call its queries (``world.turning()``). Agent j is drawn in ``agent_colour(j)`` everywhere,
-so a bar chart of its message can be matched with its marker. Traffic has 40 cars: it colours
-each car by its message's first channel instead of drawing 40 bar charts.
-"""
+the messages the agents sent at that step (docs/INTERNALS.md, "a3c2/episode_drawing.py")."""
 
 from __future__ import annotations
 

@@ -1,14 +1,9 @@
-"""One evaluated episode of a trained team, recorded frame by frame and written as a GIF or a PNG.
-
-The episode runs as ``a3c2 eval`` runs it: ``RolloutCollector`` on one copy of the run's
-environment, so the channel (topology, loss, noise, jumble) behaves as in evaluation. Each step
-becomes a frame (the world before the step, what every agent sent, the return so far); a last
-frame shows the world the final step led to. A GIF holds every frame, a PNG up to 12 of them,
-evenly spaced, in a grid.
-"""
+"""One evaluated episode of a trained team, recorded frame by frame and written as a GIF or a PNG
+(docs/INTERNALS.md, "a3c2/episode_render.py")."""
 
 from __future__ import annotations
 
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -73,8 +68,7 @@ class StateAfterStep:
 def record_episode(cfg: Config, team: Team, seed: int, greedy: bool = True, max_steps: int | None = None) -> Episode:
     """Run the team for one episode (or ``max_steps`` steps) and keep every frame."""
     drawer_for(cfg.env.name)
-    vec = envs.make_vec(cfg.env.name, 1, seed=seed, **cfg.env.kwargs)
-    try:
+    with closing(envs.make_vec(cfg.env.name, 1, seed=seed, **cfg.env.kwargs)) as vec:
         core = getattr(vec, "core", None)
         if core is None:
             raise NoDrawerError(f"{vec.name} runs on the mpe2 backend here, whose state render cannot read; "
@@ -97,8 +91,6 @@ def record_episode(cfg: Config, team: Team, seed: int, greedy: bool = True, max_
             record = ro.episodes[0] if ro.episodes else None
         final = Frame(len(frames), after.world, None, None, total, last=True)
         return Episode(cfg.env.name, list(vec.agent_names), cfg.model.comm_channels, frames, final, record)
-    finally:
-        vec.close()
 
 
 def write_gif(episode: Episode, out: Path, fps: float) -> int:

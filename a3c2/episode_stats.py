@@ -1,19 +1,12 @@
-"""What a worker reports of the episodes it finished: mergeable sums instead of every record.
-
-At small rollouts a team finishes thousands of episodes a second; a report of 0.1 s then held
-600 records (28 KB) that the server decoded, checked and folded one by one (1.2 ms of CPU per
-report; 0.016 ms as sums, 289 B). ``EpisodeStats`` keeps what the metrics line needs,
-exactly: the count, the return's mean and sum of squared deviations (merged as Chan et al.'s
-pairwise update, so a window's standard deviation is that of all its episodes), the length sum,
-and each environment metric's sum and count (a metric may be absent or NaN in an episode: left
-out of its mean, as before).
-"""
+"""Statistics of finished episodes: the mergeable sums a worker reports instead of every record
+(docs/INTERNALS.md, "a3c2/episode_stats.py"), and the summary ``a3c2 eval`` and ``bounds`` print."""
 
 from __future__ import annotations
 
 import math
 import numbers
 from dataclasses import dataclass, field
+from typing import Iterable
 
 import numpy as np
 
@@ -77,3 +70,28 @@ class EpisodeStats:
 def mean_metrics(records: list[dict]) -> dict:
     """Mean of every numeric environment metric over episode records, as env/<name>."""
     return {k: v for k, v in EpisodeStats.of(records).line().items() if k.startswith("env/")}
+
+
+def equal_share(batches: Iterable[list[dict]], num_envs: int, episodes: int) -> list[dict]:
+    """The first ``episodes`` records of the episodes ``batches`` yields (read until there are
+    enough), every env copy contributing the same number: taking the first N episodes to finish
+    would favour the short ones."""
+    per_copy = -(-episodes // num_envs)
+    done: dict[int, list] = {b: [] for b in range(num_envs)}
+    batches = iter(batches)
+    while any(len(v) < per_copy for v in done.values()):
+        for ep in next(batches):
+            if len(done[ep["env"]]) < per_copy:
+                done[ep["env"]].append(ep)
+    return [ep for b in range(num_envs) for ep in done[b]][:episodes]
+
+
+def summary(env: str, policy: str, finished: list[dict], **extra) -> dict:
+    """Mean/std return and mean length of finished episodes, then ``extra``, then env metrics."""
+    returns = np.array([ep["return"] for ep in finished])
+    return {
+        "env": env, "episodes": len(finished), "policy": policy,
+        "return_mean": float(returns.mean()), "return_std": float(returns.std()),
+        "length_mean": float(np.mean([ep["length"] for ep in finished])),
+        **extra, **mean_metrics(finished),
+    }

@@ -1,33 +1,5 @@
-"""Every Zenoh key expression of a run, built in one place (DESIGN.md, "Processes and the wire").
-
-All keys live under ``a3c2/<run>/``:
-
-| key                     | kind                 | who                                   |
-|-------------------------|----------------------|---------------------------------------|
-| ``ps/update``           | queryable            | server: gradients in, version out     |
-| ``ps/params``           | queryable            | server: latest parameters and version |
-| ``ps/status``           | queryable            | server: counters and rates            |
-| ``stats/<worker>``      | pub/sub              | workers -> server (``stats/**`` subscribes to all) |
-| ``alive/ps``            | liveliness token     | server                                |
-| ``alive/worker/<id>``   | liveliness token     | each worker (``alive/worker/*`` watches all) |
-| ``alive/world``         | liveliness token     | the deployment's world node           |
-| ``alive/agent/<agent>`` | liveliness token     | each deployed agent node (``alive/agent/*`` watches all) |
-| ``deploy/obs/<agent>``  | pub/sub              | world -> agent                        |
-| ``deploy/act/<agent>``  | pub/sub              | agent -> world (``deploy/act/*`` hears all) |
-| ``deploy/msg/<agent>``  | pub/sub, best effort | agent -> agents (``deploy/msg/*`` hears all) |
-| ``ctl/stop``            | pub/sub              | whoever stops the run -> every process |
-
-``alive/world`` and ``alive/agent/<agent>`` are not in DESIGN.md's table either: the deploy issue
-asks for liveliness tokens per agent node (dynamic teams), and agents must see the world go.
-
-``ctl/stop`` is not in DESIGN.md's table: STYLE.md asks that stop be a publication on a control
-key, so children shut down on a message rather than on a signal race. Anyone may publish it;
-every process of the run subscribes to it.
-
-Names (run, worker ids, agent names) are single key chunks: they may not be empty, contain a
-Zenoh separator or wildcard (``/ * $``), the reserved ``# ?``, whitespace or control characters,
-or begin with ``@`` (a verbatim chunk in Zenoh 1.x).
-"""
+"""Every Zenoh key expression of a run, built in one place (DESIGN.md, "Processes and the wire";
+the whole table and the naming rules: docs/INTERNALS.md, "a3c2/keys.py")."""
 
 from __future__ import annotations
 

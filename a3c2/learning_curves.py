@@ -1,11 +1,5 @@
-"""Learning curves from run directories: read metrics.jsonl, group seeds, mean and std, draw.
-
-A run directory holds ``config.json`` and ``metrics.jsonl`` (one line per logging interval).
-Runs whose configs are equal once the seed is left out are one *group*: their curves are put on
-one grid of x values (linear interpolation inside each run's own range, nothing extrapolated)
-and drawn as the mean over seeds with a band of one standard deviation. A group of one run is
-drawn as a line without a band, since a single run gives no spread over seeds.
-"""
+"""Learning curves from run directories: read metrics.jsonl, group seeds, mean and std, draw
+(docs/INTERNALS.md, "a3c2/learning_curves.py")."""
 
 from __future__ import annotations
 
@@ -14,6 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from a3c2.config import dotted_fields
 
 X_AXES = {"env_steps": "environment steps", "episodes": "episodes", "time": "wall time (s)"}
 SHORT_NAMES = {"model.comm_channels": "CC"}  # in a label; any other field is the last part of its name
@@ -94,19 +90,9 @@ def group_runs(runs: list[Run], labels: list[str] | None = None) -> list[Group]:
     return result
 
 
-def _flatten(config: dict, prefix: str = "") -> dict:
-    flat = {}
-    for key, value in config.items():
-        if isinstance(value, dict) and key != "kwargs":
-            flat.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            flat[f"{prefix}{key}"] = json.dumps(value, sort_keys=True) if isinstance(value, dict) else value
-    return flat
-
-
 def _distinguishing_labels(configs: list[dict]) -> list[str]:
     """Each config's preset plus the fields (seed aside) whose values differ between the configs."""
-    flats = [_flatten(c) for c in configs]
+    flats = [dotted_fields(c, whole=("kwargs",)) for c in configs]
     keys = sorted({k for f in flats for k in f} - {"train.seed"})
     differing = [k for k in keys if len({json.dumps(f.get(k)) for f in flats}) > 1 and k != "preset"]
     labels = []

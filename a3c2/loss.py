@@ -1,10 +1,5 @@
-"""The A3C2 loss of one rollout, with the communication path made exact.
-
-Messages and policies are recomputed with autograd from the rollout's record, so one backward
-pass gives every network its gradient: the critic from the value loss, the actor from the policy
-loss and entropy, and the communication network through sc_t -> channel -> rc_{t+1} -> the
-receivers' policy loss at t+1 (the paper's dL_a/drc mapped back onto the senders).
-"""
+"""The A3C2 loss of one rollout, with the communication path made exact (README.md, "The method
+as built": the exact communication gradient, the loss)."""
 
 from __future__ import annotations
 

@@ -1,15 +1,6 @@
 """What a trained Traffic car says at an intersection, split by its turn intent (the paper's Fig. 11).
 
-A checkpoint's team drives greedy episodes (``RolloutCollector.collect(on_step=...)``); at every
-step the message each alive car sends while it stands on an approach cell (the cell before an
-intersection: ``along % road_size == road_size - 2``) is kept and grouped by the car's turn
-intent, observation index 0 (+1: it turns at this intersection, -1: it goes straight). With
-greedy actions a message is a function of the observation alone, so what the groups average over
-is the situations the policy leads to: cars behind or in front, a car on the crossing approach.
-The ``*_crossing`` groups keep only the steps where a car stands on the crossing approach too
-(observation index 3), the caption's "two agents stand at an intersection".
-
-    python -m a3c2.message_probe runs/traffic --episodes 16 --json
+How the messages are grouped: docs/INTERNALS.md, "a3c2/message_probe.py".
 """
 
 from __future__ import annotations
@@ -63,9 +54,8 @@ def probe_messages(cfg: Config, team: Team, episodes: int = 16, seed: int = 7, c
         kept["straight_crossing"].append(message[on_approach & ~turns & crossing])
 
     finished = 0
-    with torch.no_grad():
-        while finished < episodes:
-            finished += len(collector.collect(cfg.train.t_max, on_step=on_step).episodes)
+    while finished < episodes:  # collect runs without autograd
+        finished += len(collector.collect(cfg.train.t_max, on_step=on_step).episodes)
     vec.close()
     result: dict = {"episodes": finished, "channel": channel, "policy": "greedy" if greedy else "sampled"}
     for group, parts in kept.items():

@@ -1,9 +1,5 @@
-"""The three networks of a parameter group: actor pi(a | o, rc), critic V(o) and communication M(o).
-
-Sizes follow Table 1 of the paper: actor and critic have hidden layers of 20x and 10x ReLU
-units, the communication network one hidden layer of 10x ReLU units and CC outputs (tanh, or
-binary with a straight-through gradient). Glorot (Xavier uniform) weights, zero biases.
-"""
+"""The three networks of a parameter group: actor pi(a | o, rc), critic V(o) and communication M(o),
+sized as in Table 1 of the paper (README.md, "The method as built")."""
 
 from __future__ import annotations
 

@@ -1,25 +1,16 @@
-"""Reference bounds of an environment: a uniformly random policy, a scripted team and an oracle.
-
-Both are measured with the episode statistics of ``a3c2 eval`` (``a3c2.cli.evaluate.evaluate``):
-each of the B env copies contributes the same number of episodes (taking the first N episodes
-to finish would favour the short ones), and the result is the same dict: return mean and std,
-length mean and the ``env/<metric>`` means of ``a3c2.episode_stats.mean_metrics``.
-
-A policy here is a callable ``act(vec) -> actions [B, J] int64`` called before every step;
-``random_policy`` samples each agent's valid actions uniformly, ``oracle_policy`` is the env's
-scripted oracle (``envs.oracles``), which reads the native core's state (``vec.core``), and
-``scripted_policy`` the env's hand-written team (``envs.scripted_teams``), which knows only what
-a learned team knows (its observations, its teammates' one step late).
-"""
+"""Reference bounds of an environment: a uniformly random policy, a scripted team and an oracle,
+measured as ``a3c2 eval`` measures (docs/INTERNALS.md, "a3c2/policy_bounds.py")."""
 
 from __future__ import annotations
 
+import itertools
+from contextlib import closing
 from typing import Callable
 
 import numpy as np
 
 import envs
-from a3c2.episode_stats import mean_metrics
+from a3c2.episode_stats import equal_share, summary
 from envs.oracles import oracle_for
 from envs.scripted_teams import SCRIPTED_TEAMS
 
@@ -57,18 +48,6 @@ def scripted_policy(vec: envs.VecEnv) -> Policy:
     return lambda vec: team(core)
 
 
-def run_episodes(vec: envs.VecEnv, act: Policy, episodes: int) -> list[dict]:
-    """The records of ``episodes`` episodes of ``act`` on ``vec``; every copy contributes equally."""
-    per_copy = -(-episodes // vec.num_envs)
-    done: dict[int, list] = {b: [] for b in range(vec.num_envs)}
-    vec.reset()
-    while any(len(v) < per_copy for v in done.values()):
-        for ep in vec.step(act(vec)).episodes:
-            if len(done[ep["env"]]) < per_copy:
-                done[ep["env"]].append(ep)
-    return [ep for b in range(vec.num_envs) for ep in done[b]][:episodes]
-
-
 def policy_episodes(name: str, policy: str, episodes: int, seed: int = 0, num_envs: int = 16,
                     backend: str | None = None, **kwargs) -> list[dict]:
     """``episodes`` episode records of one of POLICIES on env ``name``.
@@ -78,29 +57,18 @@ def policy_episodes(name: str, policy: str, episodes: int, seed: int = 0, num_en
     if policy not in POLICIES:
         raise ValueError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
     vec = envs.make_vec(name, min(num_envs, episodes), seed=seed, backend=backend, **kwargs)
-    try:
+    with closing(vec):
         if policy == "random":
             act = random_policy(vec, seed)
         else:
             act = oracle_policy(vec) if policy == "oracle" else scripted_policy(vec)
-        return run_episodes(vec, act, episodes)
-    finally:
-        vec.close()
-
-
-def summarize(name: str, policy: str, finished: list[dict]) -> dict:
-    """The ``evaluate``-shaped result of finished episodes."""
-    returns = np.array([ep["return"] for ep in finished])
-    result = {
-        "env": name, "episodes": len(finished), "policy": policy,
-        "return_mean": float(returns.mean()), "return_std": float(returns.std()),
-        "length_mean": float(np.mean([ep["length"] for ep in finished])),
-    }
-    result.update(mean_metrics(finished))
-    return result
+        vec.reset()
+        steps = (vec.step(act(vec)).episodes for _ in itertools.count())
+        return equal_share(steps, vec.num_envs, episodes)
 
 
 def measure(name: str, policy: str, episodes: int, seed: int = 0, num_envs: int = 16,
             backend: str | None = None, **kwargs) -> dict:
     """Mean/std return, mean length and env metrics of ``policy`` over ``episodes`` episodes."""
-    return summarize(name, policy, policy_episodes(name, policy, episodes, seed, num_envs, backend, **kwargs))
+    finished = policy_episodes(name, policy, episodes, seed, num_envs, backend, **kwargs)
+    return summary(name, policy, finished)

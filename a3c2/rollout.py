@@ -1,11 +1,5 @@
-"""Acting in B vectorized environments with a team's local networks, and the record it leaves.
-
-The record holds what the loss needs to recompute every message and policy with autograd:
-observations, actions, rewards, who was present, and the channel's delivery draws (masks, noise,
-jumble). The message an agent sends at the last step of a rollout is received at the first step
-of the next one; the collector carries that send (its observation and draws) over, so the next
-rollout recomputes it with the parameters it acts with (one-step overlap).
-"""
+"""Acting in B vectorized environments with a team's local networks, and the record it leaves for
+the loss (docs/INTERNALS.md, "a3c2/rollout.py")."""
 
 from __future__ import annotations
 
@@ -110,13 +104,13 @@ class RolloutCollector:
         hidden0 = self.hidden.clone() if self.hidden is not None else None
         episodes, attempted, lost = [], 0, 0
 
-        send_buf[0] = self.prev_send_obs
         bufs = (deliv_buf, noise_buf, jumble_buf, roles_buf)
-        self._store_draws(0, self.prev_draws, *bufs)
         # The message arriving at step 0 is recomputed with the parameters this rollout acts with.
         rc = self.channel.receive_draws(team.messages(torch.from_numpy(self.prev_send_obs)), self.prev_draws)
         for t in range(t_max):
             obs_buf[t] = self.obs
+            send_buf[t] = self.prev_send_obs  # whose messages arrive at this step, and how
+            self._store_draws(t, self.prev_draws, *bufs)
             critic_buf[t] = self._critic_input(self.obs)
             alive_buf[t] = self.alive
             o = torch.from_numpy(self.obs)
@@ -137,11 +131,7 @@ class RolloutCollector:
             draws = draw(self.cfg.channel, self.rng, self.cc, step.graph, self.alive, step.alive, ~step.done)
             attempted += draws.attempted
             lost += draws.lost
-            if t + 1 < t_max:
-                send_buf[t + 1] = self.obs
-                self._store_draws(t + 1, draws, *bufs)
-            else:
-                self.prev_send_obs, self.prev_draws = self.obs, draws
+            self.prev_send_obs, self.prev_draws = self.obs, draws
             rc = self.channel.receive_draws(sent, draws)
             if self.hidden is not None:
                 self.hidden = h
@@ -150,23 +140,20 @@ class RolloutCollector:
             episodes += step.episodes
         obs_buf[t_max] = self.obs
         critic_buf[t_max] = self._critic_input(self.obs)
-        as_t = torch.from_numpy
+
+        def as_t(array: np.ndarray | None) -> torch.Tensor | None:
+            return None if array is None else torch.from_numpy(array)
         return Rollout(
-            obs=as_t(obs_buf), critic_in=as_t(critic_buf), send_obs=as_t(send_buf), delivered=as_t(deliv_buf),
-            noise=as_t(noise_buf) if noise_buf is not None else None,
-            jumbled=as_t(jumble_buf) if jumble_buf is not None else None,
+            obs=as_t(obs_buf), critic_in=as_t(critic_buf), send_obs=as_t(send_buf),
+            delivered=as_t(deliv_buf), noise=as_t(noise_buf), jumbled=as_t(jumble_buf),
             actions=as_t(act_buf), rewards=as_t(rew_buf), ended=as_t(end_buf), alive=as_t(alive_buf),
-            keep_hidden=as_t(keep_buf) if keep_buf is not None else None, hidden0=hidden0,
+            keep_hidden=as_t(keep_buf), hidden0=hidden0, roles=as_t(roles_buf),
             episodes=episodes, messages_attempted=attempted, messages_lost=lost,
-            roles=as_t(roles_buf) if roles_buf is not None else None,
         )
 
     @staticmethod
     def _store_draws(t, draws: ChannelDraws, deliv_buf, noise_buf, jumble_buf, roles_buf) -> None:
-        deliv_buf[t] = draws.delivered
-        if noise_buf is not None and draws.noise is not None:
-            noise_buf[t] = draws.noise
-        if jumble_buf is not None and draws.jumbled is not None:
-            jumble_buf[t] = draws.jumbled
-        if roles_buf is not None and draws.roles is not None:
-            roles_buf[t] = draws.roles
+        drawn = (draws.delivered, draws.noise, draws.jumbled, draws.roles)
+        for buf, value in zip((deliv_buf, noise_buf, jumble_buf, roles_buf), drawn):
+            if buf is not None and value is not None:
+                buf[t] = value

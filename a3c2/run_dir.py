@@ -1,25 +1,14 @@
-"""A run directory: what a run writes and every check made when something reads it back.
-
-    <out>/config.json     the run's whole config (``Config.to_json``), replaced atomically
-    <out>/checkpoint/     parameters and Adam state (``a3c2.checkpoint``: safetensors + meta.json)
-    <out>/metrics.jsonl   one line per logging interval (``a3c2.run_log``)
-    <out>/tensorboard/    the same lines as TensorBoard events
-
-A new run refuses a directory that already holds files; a checkpoint must come from the
-config's environment, and its parameters must have exactly the shapes of the config's team.
-Each of these is a ``ConfigError`` (one line, exit code 2).
-"""
+"""A run directory: what a run writes and every check made when something reads it back
+(docs/INTERNALS.md, "a3c2/run_dir.py")."""
 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from a3c2.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from a3c2.checkpoint import CheckpointError, load_checkpoint, save_checkpoint, write_atomically
 from a3c2.config import Config, ConfigError
 
 CONFIG_FILE = "config.json"
@@ -37,10 +26,7 @@ def write_config(out: Path, cfg: Config) -> None:
     """config.json, replaced atomically (a resumed run may change its limits)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    fd, temp = tempfile.mkstemp(dir=out, prefix=f".tmp-{CONFIG_FILE}.")
-    with os.fdopen(fd, "w") as f:
-        f.write(cfg.to_json())
-    os.replace(temp, out / CONFIG_FILE)
+    write_atomically(out / CONFIG_FILE, cfg.to_json().encode())
 
 
 def read_config(run_dir: Path) -> Config:

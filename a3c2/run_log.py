@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from a3c2.config import dotted_fields
 from a3c2.episode_stats import EpisodeStats
 from a3c2.service import WorkerReport
 
@@ -123,16 +124,6 @@ def _tensorboard(out_dir: Path, hparams: dict | None):
 
     writer = SummaryWriter(str(out_dir / "tensorboard"))
     if hparams:
-        rows = "\n".join(f"|{k}|{v}|" for k, v in _flatten(hparams).items())
+        rows = "\n".join(f"|{k}|{v}|" for k, v in dotted_fields(hparams).items())
         writer.add_text("hyperparameters", f"|param|value|\n|-|-|\n{rows}")
     return writer
-
-
-def _flatten(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out

@@ -1,9 +1,5 @@
-"""A team: the parameter groups' networks and which agent uses which group.
-
-Every call takes arrays over all J agents ([..., J, ...]) and routes each agent's slice to its
-group's networks, so the rollout and the loss never loop over agents. With inter-agent sharing
-(the default for homogeneous teams) there is one group and no routing at all.
-"""
+"""A team: the parameter groups' networks and which agent uses which group, called on arrays over
+all J agents (docs/INTERNALS.md, "a3c2/team.py")."""
 
 from __future__ import annotations
 
@@ -18,10 +14,7 @@ from a3c2.networks import GroupNets, GroupSpec
 def group_specs(cfg: Config, num_agents: int, roles, obs_dims, num_actions, state_dim: int,
                 graph_roles: int = 0) -> list[GroupSpec]:
     """Groups by role (agents of a role share networks) or one per agent."""
-    if cfg.model.sharing == "agent":
-        keys = [f"agent{j}" for j in range(num_agents)]
-    else:
-        keys = list(roles)
+    keys = [f"agent{j}" for j in range(num_agents)] if cfg.model.sharing == "agent" else list(roles)
     cc = cfg.model.comm_channels
     specs = []
     for key in dict.fromkeys(keys):

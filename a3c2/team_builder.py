@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import closing
 from dataclasses import dataclass
 
 import torch
@@ -32,11 +33,8 @@ class EnvShape:
     @classmethod
     def probe(cls, cfg: Config) -> "EnvShape":
         """The shape of ``cfg``'s environment; a ConfigError where the config asks for what it lacks."""
-        vec = envs.make_vec(cfg.env.name, 1, seed=0, **cfg.env.kwargs)
-        try:
+        with closing(envs.make_vec(cfg.env.name, 1, seed=0, **cfg.env.kwargs)) as vec:
             shape = cls.of(vec)
-        finally:
-            vec.close()
         if cfg.channel.receive == "roles" and cfg.model.comm_channels and not shape.graph_roles:
             raise ConfigError(f"--receive roles needs an environment whose graph names neighbour roles "
                               f"(traffic); {shape.name} names none")

@@ -1,11 +1,5 @@
-"""A trained team acting in one PettingZoo environment, step by step: observations in, actions out.
-
-``TeamPolicy.act(obs)`` takes the observation dict of the live agents (what ``reset`` and
-``step`` return) and returns their actions. Between calls it keeps what the team said: the
-messages sent at step t reach the receivers at step t + 1 through the run's channel (topology,
-loss, noise, jumble, as in training and ``a3c2 eval``), and the GRU state where the actor has one.
-``reset()`` starts an episode: its first step hears nothing (rc_initial), as in training.
-"""
+"""A trained team acting in one PettingZoo environment, step by step: observations in, actions out,
+the messages kept between steps (docs/INTERNALS.md, "a3c2/team_policy.py")."""
 
 from __future__ import annotations
 

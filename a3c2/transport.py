@@ -1,9 +1,5 @@
-"""Opening Zenoh sessions and the few calls every process makes. The only module of a3c2 that
-imports zenoh: the learning math never sees it.
-
-How Zenoh behaves when a connection fails, and why the options here exist (connect timeouts,
-the endpoint probe, consolidation NONE, cleaned error lines): docs/ZENOH.md.
-"""
+"""Opening Zenoh sessions and the few calls every process makes; the only module of a3c2 that
+imports zenoh (how Zenoh fails, and why the options here exist: docs/ZENOH.md)."""
 
 from __future__ import annotations
 
@@ -30,8 +26,7 @@ class TransportError(Exception):
     """A session that cannot be opened or configured, as one line fit for a CLI."""
 
 
-# ---------------------------------------------------------------------------------------------
-# Logging and configuration
+# --- Logging and configuration -------------------------------------------------------------------
 
 @functools.cache
 def init_logging() -> None:
@@ -117,8 +112,7 @@ def clean_zenoh_message(error: BaseException) -> str:
     return " ".join(text.split())
 
 
-# ---------------------------------------------------------------------------------------------
-# Sessions
+# --- Sessions ------------------------------------------------------------------------------------
 
 
 def open_session(connect: Iterable[str] = (), listen: Iterable[str] = (), config_file: str | None = None,
@@ -130,22 +124,17 @@ def open_session(connect: Iterable[str] = (), listen: Iterable[str] = (), config
     refusal counts only when a second open, started with the listener already up, fails too."""
     init_logging()
     connect, listen = list(connect), list(listen)  # read twice when the first try is retried
-    opened = _open_once(connect, listen, config_file, mode, connect_timeout_s)
-    if isinstance(opened, str) and is_refusal(opened):
-        opened = _open_once(connect, listen, config_file, mode, connect_timeout_s)
-    if isinstance(opened, str):
-        raise TransportError(opened)
-    return opened
-
-
-def _open_once(connect, listen, config_file, mode, connect_timeout_s) -> zenoh.Session | str:
-    """A session, or the one-line explanation of why it did not open."""
-    # A fresh config each try: zenoh.open takes its config over.
-    config = session_config(connect, listen, config_file, mode, connect_timeout_s=connect_timeout_s)
-    try:
-        return zenoh.open(config)
-    except zenoh.ZError as error:
-        return explain_open_failure(error, _connect_endpoints(config))
+    for _ in range(2):
+        # A fresh config each try: zenoh.open takes its config over.
+        config = session_config(connect, listen, config_file, mode,
+                                connect_timeout_s=connect_timeout_s)
+        try:
+            return zenoh.open(config)
+        except zenoh.ZError as error:
+            explanation = explain_open_failure(error, _connect_endpoints(config))
+        if not is_refusal(explanation):
+            break
+    raise TransportError(explanation)
 
 
 def is_refusal(explanation: str) -> bool:
@@ -197,8 +186,7 @@ def loopback_endpoint(port: int) -> str:
     return f"tcp/127.0.0.1:{port}"
 
 
-# ---------------------------------------------------------------------------------------------
-# Request / reply
+# --- Request / reply -----------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)

@@ -1,17 +1,5 @@
-"""The wire schema: msgpack maps with a schema version; arrays as dtype, shape and raw bytes.
-
-Every message between processes is one msgpack map whose header fields are ``schema``,
-``kind`` and ``run``; the rest of the map is the message's body. Arrays travel as
-``{"dtype": str, "shape": [int, ...], "data": bytes}`` in little-endian, C order. Never pickle:
-a payload from the network is data, and decoding it must never run code.
-
-Decoded arrays are zero-copy views (``np.frombuffer``) over the bytes msgpack produced, so they
-are read-only. They are safe to keep and to read; copy them (``np.array(a)``) before writing.
-
-A worker pushes its gradients as one float32 buffer per parameter group (``flatten_group``):
-one bytes field per group instead of one per tensor, and the receiving side slices it back with
-the same ``GroupLayout``, which both sides derive from the tensor shapes they already know.
-"""
+"""The wire schema: msgpack maps with a schema version; arrays as dtype, shape and raw bytes
+(docs/PROTOCOL.md, "Messages"; read-only arrays and flat buffers: docs/INTERNALS.md)."""
 
 from __future__ import annotations
 
@@ -42,8 +30,7 @@ class WireError(Exception):
         self.message = message
 
 
-# ---------------------------------------------------------------------------------------------
-# Single arrays
+# --- Single arrays -------------------------------------------------------------------------------
 
 
 def encode_array(array: np.ndarray) -> dict[str, Any]:
@@ -81,8 +68,7 @@ def decode_array(obj: Any) -> np.ndarray:
     return np.frombuffer(data, dtype=dtype).reshape(shape)
 
 
-# ---------------------------------------------------------------------------------------------
-# Groups of tensors: group -> tensor name -> array
+# --- Groups of tensors: group -> tensor name -> array --------------------------------------------
 
 
 def encode_tensor_groups(groups: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, dict[str, Any]]:
@@ -99,10 +85,13 @@ def decode_tensor_groups(obj: Any) -> dict[str, dict[str, np.ndarray]]:
 
 def check_tensors(
     received: Mapping[str, Mapping[str, np.ndarray]],
-    expected: Mapping[str, Mapping[str, tuple[tuple[int, ...], Any]]],
+    expected: Mapping[str, Mapping[str, tuple[tuple[int, ...], Any]]] | None = None,
 ) -> None:
     """Refuse tensors that are not exactly the expected groups, names, shapes and dtypes, or
-    that hold NaN/Inf. Every expected tensor must be present: a partial push is refused."""
+    that hold NaN/Inf. Every expected tensor must be present: a partial push is refused.
+    ``expected=None`` (shapes not known yet): any groups and shapes, but finite float32."""
+    if expected is None:
+        expected = {g: {n: (a.shape, "float32") for n, a in t.items()} for g, t in received.items()}
     for group, tensors in received.items():
         if group not in expected:
             raise WireError("unknown_group", f"group {group!r} is not one of {sorted(expected)}")
@@ -127,15 +116,7 @@ def check_array(label: str, array: np.ndarray, shape: tuple[int, ...], dtype: np
         raise WireError("not_finite", f"{label} holds NaN or Inf")
 
 
-def check_finite_groups(groups: Mapping[str, Mapping[str, np.ndarray]]) -> None:
-    """Refuse tensor groups that hold anything but finite float32 arrays (shapes not known yet)."""
-    for group, tensors in groups.items():
-        for name, array in tensors.items():
-            check_array(f"tensor {group}/{name}", array, array.shape, np.dtype("float32"))
-
-
-# ---------------------------------------------------------------------------------------------
-# One float32 buffer per group
+# --- One float32 buffer per group ----------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -209,8 +190,7 @@ def unflatten_groups(flats: Mapping[str, np.ndarray], layouts: Mapping[str, Grou
     return {group: unflatten_group(flat, layouts[group]) for group, flat in flats.items()}
 
 
-# ---------------------------------------------------------------------------------------------
-# Messages
+# --- Messages ------------------------------------------------------------------------------------
 
 
 def encode_message(kind: str, run: str, body: Mapping[str, Any]) -> bytes:
@@ -220,7 +200,12 @@ def encode_message(kind: str, run: str, body: Mapping[str, Any]) -> bytes:
     clash = [field for field in HEADER_FIELDS if field in body]
     if clash:
         raise ValueError(f"message body may not use the header field(s) {clash}")
-    return msgpack.packb({"schema": SCHEMA_VERSION, "kind": kind, "run": run, **body}, use_bin_type=True)
+    return msgpack.packb({**header(kind, run), **body}, use_bin_type=True)
+
+
+def header(kind: str, run: str) -> dict[str, Any]:
+    """The header fields of a message (its own, for replies that splice packed parts in)."""
+    return {"schema": SCHEMA_VERSION, "kind": kind, "run": run}
 
 
 def decode_message(data: bytes, expected_kind: str | None, expected_run: str, max_bytes: int) -> dict[str, Any]:
@@ -246,8 +231,7 @@ def decode_message(data: bytes, expected_kind: str | None, expected_run: str, ma
     return message
 
 
-# ---------------------------------------------------------------------------------------------
-# Fields of a decoded message: each reader returns the field or refuses the message
+# --- Fields of a decoded message: each reader returns the field or refuses the message -----------
 
 
 def typed(message: Mapping[str, Any], field: str, kind: type) -> Any:

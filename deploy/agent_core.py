@@ -1,14 +1,5 @@
-"""What an agent does at each step, without any transport: the pure core of an agent node.
-
-Given the observation of step t and the messages that arrived for step t - 1, it builds the
-actor's received-communication input through ``a3c2.channel`` exactly as training does:
-``draw`` decides topology (from the world's account: who was in the team at step t - 1, and
-whom the environment lets this agent hear at step t, the receiving step), the injected loss, noise and jumble; a message that did
-not arrive (lost by the network, late, stale, malformed, or its sender's node is gone) is one
-more dropped message on top of the injected loss; ``Channel.receive`` then maps what was
-delivered to slots or an aggregate, with rc_initial for everything missing. The agent then
-computes its own message for step t and picks an action (greedy, or sampled as training does).
-"""
+"""What an agent does at each step, without any transport: the pure core of an agent node. It builds
+the actor's input through ``a3c2.channel`` as training does (README, "Distributed execution")."""
 
 from __future__ import annotations
 
@@ -61,9 +52,6 @@ class LatencySamples:
         if k < LATENCY_SAMPLE_CAP:
             self.values[k] = micros
 
-    def array(self) -> np.ndarray:
-        return np.asarray(self.values, np.float32)
-
 
 class AgentCore:
     def __init__(self, cfg: Config, team: TeamLayout, agent: int, policy: AgentPolicy, seed: int,
@@ -80,11 +68,6 @@ class AgentCore:
         self._hidden = torch.zeros(1, policy.gru_size) if policy.gru_size else None
 
     # --- before acting -------------------------------------------------------------------
-    def worth_waiting_for(self, o: Observation) -> np.ndarray:
-        """[J] bool: senders whose message for step t - 1 should be on its way (they were there,
-        this agent may hear them, and their node acted in time)."""
-        return self.allowed_senders(o) & o.prev_acted
-
     def note_arrival(self, m: Message, arrival_ns: int) -> None:
         self.latency.add(max(arrival_ns - m.sent_ns, 0) / 1000.0)
 
@@ -98,21 +81,18 @@ class AgentCore:
         index -> message; only those usable for step t - 1 are taken)."""
         rc = self._received_input(o, received)
         obs = torch.from_numpy(np.array(o.obs, np.float32))[None]
-        hidden = self._hidden_for(o)
         message = self.policy.message(obs)
-        logits, hidden = self.policy.logits(obs, rc[None], hidden)
-        self._hidden = hidden
+        logits, self._hidden = self.policy.logits(obs, rc[None], self._hidden_for(o))
         action = int(sample_actions(logits, self.gen, self.greedy)[0])
         self._last_step = (o.episode, o.step)
         self.counters.steps += 1
         self.counters.sent += int(self.cc > 0)
         return action, message[0].numpy()
 
-    def faults(self) -> dict:
-        return {name: float(getattr(self.cfg.channel, name)) for name in FAULTS}
-
     def report(self) -> Report:
-        return Report(self.agent, asdict(self.counters), self.latency.array(), self.faults())
+        latency = np.asarray(self.latency.values, np.float32)
+        faults = {name: float(getattr(self.cfg.channel, name)) for name in FAULTS}
+        return Report(self.agent, asdict(self.counters), latency, faults)
 
     def end_part(self) -> None:
         self.counters.parts_ended += 1

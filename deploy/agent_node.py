@@ -1,20 +1,5 @@
-"""An agent node: one trained agent as its own Zenoh process (the shell around ``AgentCore``).
-
-Subscribes to its observation key and to every teammate's message key, waits for the world's
-liveliness token, then declares its own (the world counts it in from then on). Per observation:
-it gathers the teammates' messages for the previous step (best effort: what arrived, plus a
-bounded wait for those whose senders acted in time), lets the core build the input and choose,
-then publishes its message for this step (best effort, dropped on congestion) and its action.
-It stops on the run's stop publication, or when the world's token has been gone for
-``world_grace_s`` (a partition longer than Zenoh's lease looks the same as a world that ended;
-the world counts the node in again when it is back), and sends its channel statistics to the
-world on its action key before leaving.
-
-Timing model: the world is the clock. A teammate publishes its step-t message before its step-t
-action, and the world publishes step t + 1 only after it has the actions (or the deadline
-passed), so a message on its way is usually here before the next observation; one that is not
-gets at most ``msg_wait_s`` more, and anything later is lost.
-"""
+"""An agent node: one trained agent as its own Zenoh process (the shell around ``AgentCore``; its
+timing model: docs/PROTOCOL.md, "The nodes")."""
 
 from __future__ import annotations
 
@@ -116,8 +101,9 @@ class AgentNode:
         they were when the observation came or as they are now; a bounded wait for missing ones
         whose sender acted in time and whose newest message is not already past t - 1."""
         core, names = self.core, self.team.agents
-        candidates = np.flatnonzero(core.allowed_senders(o))
-        worth = core.worth_waiting_for(o)
+        allowed = core.allowed_senders(o)
+        candidates = np.flatnonzero(allowed)
+        worth = allowed & o.prev_acted  # their node acted in time: their message is on its way
         received: dict[int, Message] = {}
         for s in candidates:
             m = self._usable(s, (*frozen.get(names[s], ()), *self.inbox.messages(names[s])), o)

@@ -1,26 +1,5 @@
-"""What an agent node's Zenoh callbacks hand to its main loop.
-
-The observation is kept as a ``zenoh.handlers.RingChannel(1)`` keeps samples: one slot, the
-newest wins, so a node that fell behind acts on the newest observation, never on a backlog.
-
-Each teammate's messages are kept the same way with two slots instead of one: its newest
-message and the one before. The world steps only when every node has acted, so a teammate can be
-at most one step ahead: it may already have published its step-t message while this node, woken
-by the same step-t observation, still needs the teammate's step t - 1 one. With one slot that
-newer message hides the needed one; on a loaded machine (measured: 4 nodes on 2 cores) this lost
-9 to 12 % of the messages, since a process scheduled late finds both samples in its sockets and
-Zenoh hands them over in no particular order. Two slots keep exactly the messages a step can use
-and nothing older.
-
-This is written out rather than using RingChannel itself because the main loop must wait with a
-timeout (to notice a stop or a vanished world, and to give a late message a bounded wait) and
-``Handler.recv()`` has none; polling ``try_recv`` in 40 node processes on a few cores would burn
-the CPU the nodes need. The callbacks copy bytes and notify (they run on Zenoh's threads); the
-observation callback also decodes what it got (a few microseconds for one small array), so a
-malformed sample on the observation key is counted there and dropped: it can never take the
-slot of a valid observation the main loop has not read yet. When an observation arrives its
-callback freezes the message slots as they are at that instant.
-"""
+"""What an agent node's Zenoh callbacks hand to its main loop: the newest observation, two message
+slots per teammate (why two, and why not RingChannel: docs/PROTOCOL.md, "The nodes")."""
 
 from __future__ import annotations
 

@@ -1,12 +1,5 @@
 """One machine, every node: the world node in this process and one process per agent, on
-loopback (a free port, a fresh run name), stopped by the run's stop publication.
-
-The world listens on ``tcp/127.0.0.1:<port>``; each agent connects to it and listens on a port
-of its own, so Zenoh's gossip links the agents to each other and a message goes straight from
-sender to receiver (in peer mode nobody forwards for others). Agent processes start in their
-own session (a Ctrl-C in the terminal reaches only this process, which then stops them with a
-message); any that has not exited shortly after the stop is killed, by its own PID only.
-"""
+loopback, stopped by the run's stop publication (docs/PROTOCOL.md, "The nodes")."""
 
 from __future__ import annotations
 
@@ -128,14 +121,11 @@ class Deployment:
             return
         dead = [n for n, p in self.procs.items() if p.poll() is not None]
         if dead:
+            log = (self._files / f"{dead[0]}.log").read_text(errors="replace").strip().splitlines()
             raise LaunchError(f"agent node {dead[0]} exited with code {self.procs[dead[0]].returncode}: "
-                              f"{self._last_line(dead[0])}")
+                              f"{log[-1] if log else '(no output)'}")
         missing = [self.team.agents[j] for j in sorted(wanted - present)]
         raise LaunchError(f"agent nodes {', '.join(missing)} did not come up within {self.opts.start_timeout_s:g} s")
-
-    def _last_line(self, name: str) -> str:
-        text = (self._files / f"{name}.log").read_text(errors="replace").strip().splitlines()
-        return text[-1] if text else "(no output)"
 
     def _reap(self) -> None:
         deadline = time.monotonic() + EXIT_GRACE_S

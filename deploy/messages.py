@@ -1,31 +1,5 @@
-"""The payloads of distributed execution, on the wire schema of ``a3c2.wire`` (msgpack maps with
-schema, kind and run; arrays as dtype/shape/bytes), and their validation.
-
-| key                   | kind            | fields                                                       |
-|-----------------------|-----------------|--------------------------------------------------------------|
-| ``deploy/obs/<a>``    | ``deploy_obs``  | agent, episode, step, ended, obs [D] float32, prev_senders,  |
-|                       |                 | prev_hears ([J] uint8, or nil), prev_acted ([J] bool each),   |
-|                       |                 | sent_ns                                                      |
-| ``deploy/act/<a>``    | ``deploy_act``  | agent, episode, step, action, sent_ns                        |
-| ``deploy/act/<a>``    | ``deploy_report`` | agent, counters (str -> int), latency_us [N] float32,      |
-|                       |                 | faults (p_loss, noise, p_jumble: floats)                     |
-| ``deploy/msg/<a>``    | ``deploy_msg``  | agent, episode, step, content [message_dim] float32, sent_ns |
-
-``prev_*`` describe the step before ``step`` (the one whose messages arrive now): who was in the
-team and sent (``prev_senders``, all false at an episode's first step, since nothing crosses an
-episode boundary), whom this agent hears by the environment's communication graph at ``step``,
-the receiving step (``prev_hears``: 0 not heard, else 1 or the sender's role 1..R where the
-environment names roles; nil where it does not restrict hearing) and whose action reached
-the world in time (``prev_acted``: the senders worth waiting for). ``ended`` tells an agent its
-part of the episode is over (no action is expected). ``sent_ns`` is the sender's wall clock
-(``time.time_ns``): on one machine, receive time minus it is the message latency.
-
-The report travels on the agent's action key because it is the one agent -> world stream of
-DESIGN.md's table; its kind tells it apart.
-
-Every decoder refuses (``WireError``) what is not exactly this: wrong kind or run, a name that is
-not the key's, an index out of range, an array of the wrong dtype or shape, NaN or Inf.
-"""
+"""The payloads of distributed execution and their validation, on the wire schema of ``a3c2.wire``
+(fields and refusals: docs/PROTOCOL.md, "Deployment")."""
 
 from __future__ import annotations
 
@@ -83,10 +57,6 @@ class Report:
     faults: dict  # the injected channel faults this receiver applied: p_loss, noise, p_jumble
 
 
-# ---------------------------------------------------------------------------------------------
-# Encoding
-
-
 def encode_observation(run: str, team: TeamLayout, o: Observation) -> bytes:
     return encode_message(OBS, run, {
         "agent": team.agents[o.agent], "episode": o.episode, "step": o.step, "ended": o.ended,
@@ -112,10 +82,6 @@ def encode_report(run: str, team: TeamLayout, r: Report) -> bytes:
     latency = np.asarray(r.latency_us, np.float32)[:MAX_LATENCY_SAMPLES]
     return encode_message(REPORT, run, {"agent": team.agents[r.agent], "counters": dict(r.counters),
                                         "latency_us": encode_array(latency), "faults": dict(r.faults)})
-
-
-# ---------------------------------------------------------------------------------------------
-# Decoding
 
 
 def decode_observation(data: bytes, run: str, team: TeamLayout, expected_agent: int) -> Observation:

@@ -1,11 +1,5 @@
-"""Serial mode: the world and every agent in one process, in lockstep, over an in-memory channel.
-
-The same cores as the real nodes and the same payloads (each observation, action and message is
-encoded to bytes and decoded and validated again); only Zenoh and the clock are left out. Every
-message reaches every teammate before the next observation (no real loss, no deadline), so it
-isolates what the policy and the channel code do from what the network does, and it is fast
-enough for unit tests (Sample Factory's ``serial_mode``).
-"""
+"""Serial mode: the world and every agent in one process, in lockstep, over an in-memory channel,
+with the same cores and payloads as the real nodes (docs/PROTOCOL.md, "The nodes")."""
 
 from __future__ import annotations
 

@@ -1,16 +1,11 @@
 """The result of a deployment: returns and environment metrics (the keys ``evaluate`` uses), the
-channel as the receivers measured it, actions that missed the deadline, and who came and went.
-
-Channel counts are the receivers' (summed over the agent nodes that reported): ``attempted`` is
-what the topology allowed between present agents (``evaluate``'s ``messages_attempted``),
-``lost_injected`` what P_loss dropped, ``lost_real`` what was not dropped yet did not arrive in
-time (network, timing, a sender whose node is gone), ``delivered`` the rest. A node killed
-before the end sends no report: what it received is missing from these counts.
-"""
+channel as the receivers measured it (docs/PROTOCOL.md, "The nodes"), actions that missed the
+deadline, and who came and went."""
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 
 import numpy as np
 
@@ -35,20 +30,17 @@ def injected_faults(cfg: Config, reports: dict) -> dict:
 
 
 def channel_summary(cfg: Config, reports: dict) -> dict:
-    total: dict[str, int] = {}
-    for r in reports.values():
-        for k, v in r.counters.items():
-            total[k] = total.get(k, 0) + v
+    total = sum((Counter(r.counters) for r in reports.values()), Counter())
     latency = np.concatenate([r.latency_us for r in reports.values()]) if reports else np.zeros(0, np.float32)
-    attempted = total.get("attempted", 0)
+    attempted = total["attempted"]
     return {
         **injected_faults(cfg, reports),
-        "messages_sent": total.get("sent", 0), "messages_attempted": attempted,
-        "messages_delivered": total.get("delivered", 0),
-        "messages_lost_injected": total.get("lost_injected", 0), "messages_lost_real": total.get("lost_real", 0),
-        "delivered_fraction": total.get("delivered", 0) / attempted if attempted else math.nan,
-        "messages_jumbled": total.get("jumbled", 0), "messages_stale": total.get("stale", 0),
-        "messages_malformed": total.get("malformed_msg", 0), "observations_malformed": total.get("malformed_obs", 0),
+        "messages_sent": total["sent"], "messages_attempted": attempted,
+        "messages_delivered": total["delivered"],
+        "messages_lost_injected": total["lost_injected"], "messages_lost_real": total["lost_real"],
+        "delivered_fraction": total["delivered"] / attempted if attempted else math.nan,
+        "messages_jumbled": total["jumbled"], "messages_stale": total["stale"],
+        "messages_malformed": total["malformed_msg"], "observations_malformed": total["malformed_obs"],
         "latency_ms_median": percentile(latency, 50) / 1000.0, "latency_ms_p99": percentile(latency, 99) / 1000.0,
         "latency_samples": int(latency.size),
     }

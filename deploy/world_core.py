@@ -1,16 +1,5 @@
-"""The environment side of a deployment, without any transport: the pure core of the world node.
-
-It owns one PettingZoo ParallelEnv (``envs.make``) and, per step, says which agents must act
-and what each is told (its observation and the world's account of the previous step), then steps
-the environment with the actions that arrived, filling the misses with the agent's last action
-of the episode (or a fixed action), and books returns and the environment's episode metrics.
-
-Returns are booked by training's own ``envs.vector.EpisodeBook``: the sum of the agents'
-rewards per step, or the team reward once where the environment hands every agent the same
-reward. Episodes follow each other in one environment copy seeded once, the way copy b of
-``evaluate``'s vectorized environment runs, so a greedy deployed team without faults replays
-the same episodes as ``evaluate`` on one copy with the same seed.
-"""
+"""The environment side of a deployment, without any transport: the pure core of the world node
+(docs/PROTOCOL.md, "The nodes")."""
 
 from __future__ import annotations
 
@@ -60,10 +49,6 @@ class _Previous:
     hears: np.ndarray | None  # [J, J] uint8 hears[receiver, sender] at the step that follows (0: not)
     acted: np.ndarray
 
-    @classmethod
-    def silent(cls, j: int, restricted: bool) -> "_Previous":
-        return cls(np.zeros(j, bool), np.zeros((j, j), np.uint8) if restricted else None, np.zeros(j, bool))
-
 
 @dataclass
 class WorldCounters:
@@ -94,7 +79,9 @@ class WorldCore:
 
     def _start_episode(self, obs: dict[str, np.ndarray]) -> None:
         self._obs, self.t = obs, 0
-        self._prev = _Previous.silent(self.num_agents, self.restricted)
+        j = self.num_agents
+        hears = np.zeros((j, j), np.uint8) if self.restricted else None
+        self._prev = _Previous(np.zeros(j, bool), hears, np.zeros(j, bool))
         self._book_of_episode = EpisodeBook(1, self.shared)
         self._last_action = {}
         self._missed = self._defaulted = 0

@@ -1,18 +1,9 @@
-"""The world node: the environment as a Zenoh process (the shell around ``WorldCore``).
-
-It holds the ``alive/world`` token and watches ``alive/agent/*`` (with history) to know which
-agent nodes exist. Each step it publishes an observation to every agent in the team that has a
-node, waits for their actions until the step deadline (an agent whose node vanishes is not
-waited for), lets the core fill the misses and step the environment, and tells agents whose part
-ended. Its Zenoh callbacks only enqueue; the one loop decodes and validates, so a malformed
-action (or report) is counted and dropped and never reaches the environment.
-
-After the last episode it publishes the run's stop and collects each agent node's report
-(its channel statistics) from the agents' action keys.
-"""
+"""The world node: the environment as a Zenoh process (the shell around ``WorldCore``;
+docs/PROTOCOL.md, "The nodes")."""
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import time
 import numpy as np
@@ -137,10 +128,7 @@ class WorldNode:
 
     def _collect(self, pending: set[int], deadline: float) -> dict[int, int]:
         actions: dict[int, int] = {}
-        while pending:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                break
+        while pending and (remaining := deadline - time.monotonic()) > 0:
             try:
                 event = self.events.get(timeout=remaining)
             except queue.Empty:
@@ -150,16 +138,11 @@ class WorldNode:
 
     def _drain(self, timeout: float = 0.0) -> None:
         """Handle what is queued (membership, late actions, reports) without stepping."""
-        try:
-            event = self.events.get(timeout=timeout) if timeout else self.events.get_nowait()
-        except queue.Empty:
-            return
-        while True:
-            self._handle(event, {}, set())
-            try:
-                event = self.events.get_nowait()
-            except queue.Empty:
-                return
+        if timeout:
+            with contextlib.suppress(queue.Empty):
+                self._handle(self.events.get(timeout=timeout), {}, set())
+        while not self.events.empty():  # the main loop is the only reader
+            self._handle(self.events.get_nowait(), {}, set())
 
     def _handle(self, event: tuple, actions: dict[int, int], pending: set[int]) -> None:
         kind, key, value = event

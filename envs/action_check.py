@@ -1,4 +1,4 @@
-"""Validation of a batch of discrete actions: a wrong action is an error, never clipped."""
+"""Validation of discrete actions, a batch or one step's dict: a wrong action is an error, never clipped."""
 
 from __future__ import annotations
 
@@ -23,3 +23,31 @@ def check_actions(env_name: str, actions: np.ndarray, num_actions, alive: np.nda
             f"{env_name}: action {int(actions[env_i, agent_i])} for agent {agent_names[agent_i]} "
             f"(env copy {env_i}) is out of range; valid actions are 0..{int(limits[0, agent_i]) - 1}"
         )
+
+
+def one_action(env_name: str, agent: str, action, num_actions: int) -> int:
+    """``action`` as an int, or a ValueError naming the agent and its valid range."""
+    arr = np.asarray(action)
+    if arr.shape != () or not np.issubdtype(arr.dtype, np.integer):
+        raise ValueError(f"{env_name}: action for {agent} must be one integer in 0..{num_actions - 1}, "
+                         f"got {action!r}")
+    value = int(arr)
+    if not 0 <= value < num_actions:
+        raise ValueError(f"{env_name}: action {value} for agent {agent} is out of range; "
+                         f"valid actions are 0..{num_actions - 1}")
+    return value
+
+
+def action_dict(env_name: str, actions, live: list[str], num_actions: dict[str, int]) -> dict[str, int]:
+    """A ParallelEnv step's actions, checked: a dict with an action for every live agent and no
+    agent the env does not have (``num_actions``: every possible agent's action count)."""
+    if not isinstance(actions, dict):
+        raise ValueError(f"{env_name}: actions must be a dict agent -> action, got {type(actions).__name__}")
+    unknown = [a for a in actions if a not in num_actions]
+    if unknown:
+        raise ValueError(f"{env_name}: unknown agent(s) {unknown}; agents are {list(num_actions)}")
+    missing = [a for a in live if a not in actions]
+    if missing:
+        n = num_actions[missing[0]]
+        raise ValueError(f"{env_name}: no action for live agent {missing[0]}; valid actions are 0..{n - 1}")
+    return {a: one_action(env_name, a, actions[a], num_actions[a]) for a in live}

@@ -1,18 +1,7 @@
-"""The batched core every native POC environment implements, and the PettingZoo view of it.
+"""The batched core every native environment implements, and the PettingZoo view of one copy.
 
-A core holds B independent copies of one environment as numpy arrays and steps them in lockstep.
-It never resets a copy by itself: the vectorized adapter (``envs.vector.NativeVecEnv``) resets
-finished copies, the PettingZoo adapter (``CoreParallelEnv``) runs one copy without auto-reset.
-Because both adapters drive the same core, the single and vectorized forms give identical
-trajectories for the same seed and actions.
-
-Each copy has its own ``numpy.random.Generator``, seeded by ``reset_copies(..., seeds)`` and
-otherwise continuing its own stream, so copy b of a vectorized env seeded with s behaves exactly
-like a single env reset with seed s + b.
-
-A core whose constructor meets arguments it does not implement (an option only the reference
-implementation of a ported environment has) raises ``UnsupportedArguments``; ``envs.make`` then
-builds the reference backend instead, unless the native one was asked for by name.
+B copies in numpy arrays stepped in lockstep, each with its own generator; how the adapters
+drive it: docs/ENVIRONMENTS.md, "How an environment is built".
 """
 
 from __future__ import annotations
@@ -26,7 +15,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from envs.action_check import check_actions
+from envs.action_check import action_dict
 from envs.space_seeding import seed_agent_spaces
 
 
@@ -137,6 +126,7 @@ class CoreParallelEnv(ParallelEnv):
         self.metadata = {"render_modes": [], "name": core.name}
         self.possible_agents = list(core.agent_names)
         self._index = {a: j for j, a in enumerate(self.possible_agents)}
+        self._num_actions = {a: core.num_actions[j] for a, j in self._index.items()}
         self.agents: list[str] = []
         self._over = True
 
@@ -160,17 +150,11 @@ class CoreParallelEnv(ParallelEnv):
     def step(self, actions: dict):
         if self._over:
             raise RuntimeError(f"{self.core.name}: step() called after the episode ended; call reset()")
-        unknown = set(actions) - set(self._index)
-        if unknown:
-            raise ValueError(f"{self.core.name}: unknown agent(s) {sorted(unknown)}; agents are {self.possible_agents}")
         before = self.agents
+        chosen = action_dict(self.core.name, actions, before, self._num_actions)
         batch = np.zeros((1, self.core.num_agents), dtype=np.int64)
-        for agent in before:
-            if agent not in actions:
-                raise ValueError(f"{self.core.name}: no action for live agent {agent}")
-            j = self._index[agent]
-            batch[0, j] = _as_action(self.core.name, agent, actions[agent], self.core.num_actions[j])
-        check_actions(self.core.name, batch, self.core.num_actions, self.core.alive(), self.possible_agents)
+        for agent, action in chosen.items():
+            batch[0, self._index[agent]] = action
         result = self.core.step(batch)
         obs = self.core.observe()[0]
         rewards = {a: float(result.rewards[0, self._index[a]]) for a in before}
@@ -242,14 +226,3 @@ class CoreParallelEnv(ParallelEnv):
         obs = self.core.observe()[0]
         return {a: obs[self._index[a], : self.core.obs_dims[self._index[a]]].copy() for a in self.agents}
 
-
-def _as_action(env_name: str, agent: str, action, num_actions: int) -> int:
-    arr = np.asarray(action)
-    if arr.shape != () or not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(f"{env_name}: action for {agent} must be one integer in 0..{num_actions - 1}, "
-                         f"got {action!r}")
-    value = int(arr)
-    if not 0 <= value < num_actions:
-        raise ValueError(f"{env_name}: action {value} for agent {agent} is out of range; "
-                         f"valid actions are 0..{num_actions - 1}")
-    return value

@@ -1,15 +1,7 @@
 """A trained actor frozen into plain arrays, for an environment to drive one of its own agents
 (mpe-tag's prey) with a policy that a3c2 learned: ``a3c2 freeze RUN --group G --out DIR``.
 
-A frozen actor is a directory of two files, read without any project code and without pickle:
-
-    actor.safetensors   the actor MLP's tensors under their torch names (``0.weight``, ``0.bias``, ...)
-    actor.json          {"format", "format_version", "layers": the linear layers' names in order,
-                         "obs_dim", "rc_dim", "rc_fill", "num_actions", "source"}
-
-It acts greedily: the observation's first ``obs_dim`` values and ``rc_dim`` received-message
-entries of ``rc_fill`` (what the agent received in training when nobody spoke to it), through
-ReLU layers, argmax. Float32 throughout, as the torch actor computes.
+Its two files and how it acts: docs/ENVIRONMENTS.md, "The frozen actor's files".
 """
 
 from __future__ import annotations

@@ -1,11 +1,6 @@
 """POC Hidden Reward: J agents on a toroidal grid look for one hidden cell and gather on it.
 
-| agents | ``agent_0`` .. ``agent_{J-1}`` (default J=4), broadcast communication |
-| actions | Discrete(5): up, down, right, left, stay |
-| observation | (on the hidden cell 0/1, x, y) |
-| reward | each agent on the cell gets n = agents on the cell; others 0 |
-| end | with t the steps taken before this one: nobody found the cell and t >= 3*size, or it was
-  first found at step t_f and t >= t_f + 1.5*size (9 to 24 steps at size 5) |
+Spaces, reward and end: docs/ENVIRONMENTS.md, "hidden-reward".
 """
 
 from __future__ import annotations

@@ -1,28 +1,7 @@
 """The PettingZoo ParallelEnv adapter the four MPE environments share, over mpe2's scenarios.
 
-Each adapter drives one mpe2 ``raw_env`` (the AEC env without mpe2's order-enforcing and
-bounds wrappers: actions are validated here, with errors that name the agent and the range).
-One ``step`` feeds every mpe2 agent its action in mpe2's own order, which makes mpe2 run
-exactly one world step; physics, rewards, seeding and the ``max_cycles`` time limit stay mpe2's.
-On top of that the adapter adds what A3C2 needs:
-
-- **Built-in communication silenced** (``builtin_comm=False``, the default). In every scenario
-  that has one, mpe2's communication entries are the last ones of an observation; they are cut
-  off. mpe2's discrete action is ``move + 5 * say`` for an agent that moves and speaks and
-  ``say`` for one that only speaks, so the first ``n`` actions are the ones that say word 0:
-  an agent's silenced action space is the first 5 (movement only) or 1 (a speaker's single
-  no-op) of mpe2's actions, and an action a of the adapter is mpe2's action a in both modes.
-  The word 0 that is still "said" reaches no observation and no state. ``builtin_comm=True``
-  keeps mpe2's original action and observation spaces (for MADDPG-style comparisons).
-- **Hidden agents** driven by a fixed policy ``policy(mpe2_observation) -> action`` (the prey of
-  mpe-tag); they are not in ``possible_agents`` and their rewards are not reported.
-- ``state()``: mpe2's definition (every mpe2 agent's observation, concatenated, hidden agents
-  included) applied to the adapter's observations, so comm entries are absent when silenced.
-  It works before the first ``reset`` (mpe2 builds a world in its constructor).
-- **One episode-end rule on every mpe2 version**: with ``terminate_on_success``, a success on
-  the final cycle is a termination (mpe2 1.2's rule; 1.1 reported a truncation).
-- ``episode_metrics()``: per-environment metrics of the current episode (the one just finished
-  when called after the last step and before ``reset``), also put in every agent's final info.
+One ``step`` is one mpe2 world step; the adapter silences mpe2's built-in channel, hides
+fixed-policy agents and reports the metrics (docs/ENVIRONMENTS.md, "MPE environments").
 """
 
 from __future__ import annotations
@@ -33,6 +12,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from envs.action_check import action_dict, one_action
 from envs.space_seeding import seed_agent_spaces
 
 HiddenPolicy = Callable[[np.ndarray], int]
@@ -77,6 +57,7 @@ class MPEAdapter(ParallelEnv):
             a: spaces.Discrete(silent_actions.get(a, int(raw.action_space(a).n))) for a in self.possible_agents
         }
         self._hidden_actions = {a: int(raw.action_space(a).n) for a in self._hidden}
+        self._num_actions = {a: int(space.n) for a, space in self.action_spaces.items()}
         self._start_episode()  # episode_metrics() is defined before the first reset too
 
     @property
@@ -111,7 +92,7 @@ class MPEAdapter(ParallelEnv):
     def step(self, actions: dict):
         if not self.agents:
             raise RuntimeError(f"{self.name}: step() called with no live agents; call reset()")
-        chosen = self._checked_actions(actions)
+        chosen = action_dict(self.name, actions, self.agents, self._num_actions)
         for a, policy in self._hidden.items():
             chosen[a] = self._hidden_action(a, policy)
         raw = self.raw
@@ -161,33 +142,9 @@ class MPEAdapter(ParallelEnv):
         n = self._obs_len[agent]
         return obs if n == obs.shape[0] else obs[:n].copy()
 
-    def _checked_actions(self, actions: dict) -> dict:
-        if not isinstance(actions, dict):
-            raise ValueError(f"{self.name}: actions must be a dict agent -> action, got {type(actions).__name__}")
-        unknown = [a for a in actions if a not in self.action_spaces]
-        if unknown:
-            raise ValueError(f"{self.name}: unknown agent(s) {unknown}; agents are {self.possible_agents}")
-        chosen = {}
-        for agent in self.agents:
-            n = self.action_spaces[agent].n
-            if agent not in actions:
-                raise ValueError(f"{self.name}: no action for live agent {agent}; valid actions are 0..{n - 1}")
-            chosen[agent] = _discrete_action(self.name, agent, actions[agent], n)
-        return chosen
-
     def _hidden_action(self, agent: str, policy: HiddenPolicy) -> int:
-        return _discrete_action(self.name, f"{agent} (hidden, its fixed policy)",
+        return one_action(self.name, f"{agent} (hidden, its fixed policy)",
                                 policy(self.raw.observe(agent)), self._hidden_actions[agent])
-
-
-def _discrete_action(env_name: str, agent: str, action, n: int) -> int:
-    arr = np.asarray(action)
-    if arr.shape != () or not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(f"{env_name}: action for {agent} must be one integer in 0..{n - 1}, got {action!r}")
-    value = int(arr)
-    if not 0 <= value < n:
-        raise ValueError(f"{env_name}: action {value} for agent {agent} is out of range; valid actions are 0..{n - 1}")
-    return value
 
 
 def distance(a, b) -> float:

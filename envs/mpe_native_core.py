@@ -1,41 +1,8 @@
 """The world the native MPE ports share: B copies of an mpe2 world as numpy arrays, mpe2's physics.
 
-The four native MPE cores (envs/mpe_native_spread.py, _speaker_listener.py, _reference.py,
-_tag.py) reproduce mpe2 (``_mpe_utils/core.py``, ``simple_env.py`` and the scenario files)
-operation for operation, in float64, so that from the same seed and actions they give the same
-floats as the adapters over mpe2 (envs/mpe_*.py), not merely close ones (tests/test_mpe_native.py):
-
-- **Entities.** mpe2's ``world.entities`` order: the world's agents (a hidden one, the prey of
-  mpe-tag, included), then the landmarks. ``pos`` and ``vel`` are [E, 2, B] (copies last, see
-  ``MPECore``); a landmark's velocity stays 0 (mpe2 never integrates an immovable entity).
-- **Actions** (``simple_env._set_action``): mpe2's discrete action of an agent that moves is
-  ``move + 5 * word``; move k in 0..4 sets the force u = 0, (-1, 0), (+1, 0), (0, -1), (0, +1)
-  times the agent's ``accel`` (its sensitivity; 5.0 where it has none). No action noise.
-- **Contact** (``World.get_collision_force``): for every pair a < b of colliding entities, in
-  mpe2's loop order, with delta = p_a - p_b, d = |delta| and d_min = size_a + size_b, the force
-  100 * delta / d * logaddexp(0, -(d - d_min) / 1e-3) * 1e-3 pushes a (+) and b (-), if they
-  move. Each entity's forces are summed in mpe2's order, starting from its action force (float
-  addition is not associative, so the order is kept). Where -(d - d_min) / 1e-3 < -800, exp()
-  underflows and that logaddexp is exactly 0: it is not evaluated (the same 0.0). Even the
-  tiny forces just above that change observed velocities, so none is dropped.
-- **Integration** (``World.integrate_state``, dt 0.1, damping 0.25, mass 1): p += v * dt; v =
-  v * 0.75; v += F * dt; then where the speed exceeds ``max_speed`` v is rescaled to it.
-- **Episode end** (``simple_env.step``): after the world step the step counter t grows by one;
-  the scenario's success rule (``terminate_on_success``) is a termination, else t >= max_cycles
-  a truncation.
-- **Resets** (``reset_world``): each copy has its own Generator (seeded as gymnasium's
-  ``np_random(seed)``, i.e. PCG64 over SeedSequence(seed)) and draws what mpe2 draws, in mpe2's
-  order, one copy at a time; a reset without a seed continues the copy's stream, as mpe2's
-  ``reset(seed=None)`` does. mpe2's ``uniform(-1, +1, 2)`` per entity is drawn as one
-  ``random(2 n)`` per copy (the same doubles of the stream: uniform makes each as
-  low + (high - low) * random(), and times 2 is exact, fused or not), scaled for all copies at
-  once; integers and U(-0.9, 0.9) are drawn with mpe2's own calls. A core resets every copy
-  (unseeded) when built, as mpe2's constructor does, so ``state()`` exists before the first reset.
-
-Observations are computed in float64 and cast to float32 once, as mpe2's ``observe``; rewards
-stay float64 (the single env reports them as they are, NativeVecEnv as float32 like ParallelVecEnv).
-Arguments that only the mpe2 backend implements (partial observability, curriculum, rendering)
-raise ``UnsupportedArguments``: ``envs.make`` then builds the mpe2 backend instead.
+It reproduces mpe2 operation for operation in float64 (docs/ENVIRONMENTS.md, "The native port,
+operation by operation"). Arguments only the mpe2 backend implements raise
+``UnsupportedArguments``: ``envs.make`` then builds the mpe2 backend instead.
 """
 
 from __future__ import annotations

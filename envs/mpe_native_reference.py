@@ -1,14 +1,7 @@
 """mpe-reference on the native backend: mpe2's ``simple_reference`` for B copies in numpy.
 
-Spaces, rewards, metrics and arguments are those of the mpe2 adapter (envs/mpe_reference.py,
-docs/ENVIRONMENTS.md), computed as mpe2 computes them (envs/mpe_native_core.py):
-
-| reset | per copy, mpe2's draws: agent_0's ``goal_b`` (integers(3)), agent_1's, then each agent's
-  position, then each landmark's, U(-1, 1)^2 |
-| goals | ``goal[i, b]`` is agent i's ``goal_b``: the landmark it sees (as a colour) and that the
-  OTHER agent must reach |
-| comm | an agent's word (action // 5) is a one-hot comm state of 10, seen by the other agent only
-  with ``builtin_comm=True`` (its last 10 entries); 0 after a reset |
+Spaces, rewards, metrics and arguments are the mpe2 adapter's (envs/mpe_reference.py); the draws and the
+physics are mpe2's, operation for operation (docs/ENVIRONMENTS.md, "The native port").
 """
 
 from __future__ import annotations

@@ -1,14 +1,7 @@
 """mpe-speaker-listener on the native backend: mpe2's ``simple_speaker_listener`` for B copies in numpy.
 
-Spaces, rewards, metrics and arguments are those of the mpe2 adapter
-(envs/mpe_speaker_listener.py, docs/ENVIRONMENTS.md), computed as mpe2 computes them
-(envs/mpe_native_core.py):
-
-| reset | per copy, mpe2's draws: the goal landmark (integers(3)), then the speaker's and the
-  listener's positions, then each landmark's, U(-1, 1)^2 (the speaker's position is drawn but
-  never used: it neither moves nor is observed) |
-| comm | the speaker's word (its action) is a one-hot comm state, seen by the listener only with
-  ``builtin_comm=True`` (its last 3 entries); 0 after a reset |
+Spaces, rewards, metrics and arguments are the mpe2 adapter's (envs/mpe_speaker_listener.py); the draws and the
+physics are mpe2's, operation for operation (docs/ENVIRONMENTS.md, "The native port").
 """
 
 from __future__ import annotations

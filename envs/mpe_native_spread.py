@@ -1,15 +1,7 @@
 """mpe-spread on the native backend: mpe2's ``simple_spread`` for B copies in numpy.
 
-Spaces, rewards, metrics and arguments are those of the mpe2 adapter (envs/mpe_spread.py,
-docs/ENVIRONMENTS.md), computed as mpe2 computes them (envs/mpe_native_core.py):
-
-| reset | per copy, mpe2's draws: each agent's position, then each landmark's, U(-1, 1)^2 |
-| reward | ``reward="team_sum"``: N * g - 2 * (touching pairs) for every agent (the original MPE's);
-  ``reward="mpe2"`` (default): g * (1 - local_ratio) + l_i * local_ratio, g = 0 - (closest agent's distance) for each
-  landmark in turn, l_i = -(number of other agents within 0.15 + 0.15) |
-| end | terminate_on_success: every landmark has an agent within 0.1; else after max_cycles |
-Not native (``backend='mpe2'``, or the default's fallback): partial observability
-(num_agent_neighbors, num_landmark_neighbors, radius), curriculum, render_mode.
+Spaces, rewards, metrics and arguments are the mpe2 adapter's (envs/mpe_spread.py); the draws and the
+physics are mpe2's, operation for operation (docs/ENVIRONMENTS.md, "The native port").
 """
 
 from __future__ import annotations

@@ -1,18 +1,7 @@
-"""mpe-tag on the native backend: mpe2's ``simple_tag`` (one hidden prey) for B copies in numpy.
+"""mpe-tag on the native backend: mpe2's ``simple_tag`` for B copies in numpy.
 
-Spaces, rewards, metrics and arguments are those of the mpe2 adapter (envs/mpe_tag.py,
-docs/ENVIRONMENTS.md), computed as mpe2 computes them (envs/mpe_native_core.py):
-
-| world | agents: the K predators (``adversary_0..``: size 0.075, accel 3, max speed 1.0), then the
-  hidden prey (mpe2's ``agent_0``: 0.05, 4, 1.3); obstacles (size 0.2, immovable); everything
-  collides |
-| reset | per copy, mpe2's draws: each agent's position U(-1, 1)^2, then each obstacle's U(-0.9, 0.9)^2 |
-| prey | before each step, ``EvadeNearestPredator.batch`` decides for every copy at once from the
-  prey's float32 observation (the decisions of the scalar policy the mpe2 backend calls) |
-| learned prey | ``prey_policy = "DIR"``: a frozen actor (``envs/frozen_actor.py``; ``a3c2 freeze`` writes
-  one from an mpe-tag-duel run's prey), also native |
-Not native (``backend='mpe2'``, or the default's fallback): a ``prey_policy`` callable without a
-``batch`` method (called one copy at a time there), partial observability, curriculum, render_mode.
+Spaces, rewards, metrics and arguments are the mpe2 adapter's (envs/mpe_tag.py); the draws and the
+physics are mpe2's, operation for operation (docs/ENVIRONMENTS.md, "The native port").
 """
 
 from __future__ import annotations

@@ -1,23 +1,7 @@
 """mpe-tag-duel: mpe2's ``simple_tag`` with the prey as a trained agent, for self-play.
 
-The world, the draws and the physics are mpe-tag's (envs/mpe_native_tag.py); the prey
-(mpe2's ``agent_0``) is agent J-1 of the team instead of a policy inside the core, in its own
-role, so it gets its own networks and learns against the learning predators.
-
-| agents | ``adversary_0`` .. ``adversary_{K-1}`` (role ``adversary``), then ``agent_0`` (role ``prey``) |
-| actions | Discrete(5) each, mpe2's moves |
-| observation | the predators' 16 values as in mpe-tag; the prey's own 14 (velocity, position, each
-  obstacle and each predator relative to it), mpe-tag's prey observation |
-| reward | mpe2's: each predator +10 per (predator, prey) contact; the prey -10 per contact minus
-  mpe2's ``bound`` penalty for leaving the area (0 below 0.9 per coordinate, 10 (x - 0.9) up to 1,
-  then min(exp(2x - 2), 10)) |
-| hearing | the predators hear each other; the prey hears nobody and nobody hears it
-  (``topology = "local"`` reads this graph) |
-| metrics | ``touches`` (as mpe-tag) and ``prey_return`` (the prey's episode return); the generic
-  ``return`` sums both sides and means little here |
-
-Freeze the trained prey with ``a3c2 freeze RUN --group prey --out DIR`` and give mpe-tag
-``prey_policy = "DIR"`` to train predators against it. Native backend only.
+The world is mpe-tag's (envs/mpe_native_tag.py); the prey is agent J-1 of the team, in its own
+role. Spaces, rewards, hearing and freezing the prey: docs/ENVIRONMENTS.md, "mpe-tag-duel".
 """
 
 from __future__ import annotations

@@ -1,23 +1,6 @@
 """MPE Cooperative Reference (mpe2 ``simple_reference_v3``): two agents, each knowing the other's goal.
 
-Each agent must reach its own goal landmark (one of 3), which only the other agent sees (as a
-colour). With the built-in channel silenced (default), goals travel only through A3C2's learned
-communication.
-
-| agents | ``agent_0``, ``agent_1`` (role ``agent``) |
-| actions | default: Discrete(5), mpe2's 0 no-op, 1 -x, 2 +x, 3 -y, 4 +y (mpe2's actions 0..4,
-  whose word is say_0). ``builtin_comm=True``: Discrete(50), mpe2's move + 5 * say with
-  move = a % 5 and say = a // 5 in 0..9 |
-| observation | own velocity (2), each landmark relative to self (6), the colour of the OTHER
-  agent's goal landmark (3) = 11. Dropped by default: the last 10 entries, the other agent's
-  word (one-hot); ``builtin_comm=True`` keeps them (21) |
-| reward | mpe2's: (1 - local_ratio) * global + local_ratio * local, where an agent's local term
-  is -(the OTHER agent's distance to the goal this agent sees: it is rewarded for guiding the
-  other) and global = mean of the local terms = -(mean distance of the agents to their goals);
-  differs per agent unless local_ratio == 0 (then ``shared_reward``) |
-| end | truncated after ``max_cycles`` steps (25) |
-| metrics | ``final_dist_agent_0``, ``final_dist_agent_1``: each agent's distance to its own goal
-  landmark after the last step; ``final_dist``: their mean |
+Spaces, rewards and metrics: docs/ENVIRONMENTS.md, "mpe-reference".
 """
 
 from __future__ import annotations

@@ -1,23 +1,7 @@
-"""MPE Cooperative Communication (mpe2 ``simple_speaker_listener_v4``).
+"""MPE Cooperative Communication (mpe2 ``simple_speaker_listener_v4``): a speaker that sees the
+goal and cannot move, a listener that moves and does not see it.
 
-A speaker that sees which of 3 landmarks is the goal but cannot move, and a listener that moves
-but does not know the goal. With the built-in channel silenced (default) the only way the goal
-can reach the listener is A3C2's learned communication.
-
-| agents | ``speaker_0`` (role ``speaker``), ``listener_0`` (role ``listener``) |
-| actions | speaker: Discrete(1), a no-op (mpe2's action 0, "say word 0", which nobody observes);
-  listener: Discrete(5), mpe2's 0 no-op, 1 -x, 2 +x, 3 -y, 4 +y. ``builtin_comm=True``:
-  speaker Discrete(3), mpe2's say_0..say_2 |
-| observation | speaker: the goal landmark's colour (3). Listener: own velocity (2), each of the
-  3 landmarks relative to self (6) = 8 (no own position, as in mpe2). Dropped by default: the
-  listener's last 3 entries, the speaker's word (one-hot); ``builtin_comm=True`` keeps them (11) |
-| reward | mpe2's: -(squared distance listener to goal landmark), the same for both
-  (``shared_reward``) |
-| end | truncated after ``max_cycles`` steps (25) |
-| metrics | Table 2's readings (``listener_metrics``): ``final_dist``: listener's distance to the
-  goal landmark after the last step; ``final_sq_dist``: its square (the scale of MPE's reward);
-  ``reached``: 1.0 if ``final_dist`` < listener size + landmark size (0.075 + 0.04 = 0.115),
-  else 0.0; ``reached_any``: 1.0 if that held after any step of the episode |
+Spaces, reward and Table 2's metrics: docs/ENVIRONMENTS.md, "mpe-speaker-listener".
 """
 
 from __future__ import annotations

@@ -1,29 +1,6 @@
 """MPE Cooperative Navigation (mpe2 ``simple_spread_v3/v4``): N agents cover N landmarks.
 
-| agents | ``agent_0`` .. ``agent_{N-1}`` (default N=3), role ``agent`` |
-| actions | Discrete(5), mpe2's: 0 no-op, 1 -x, 2 +x, 3 -y, 4 +y (the same in both comm modes) |
-| observation | own velocity (2), own position (2), every landmark relative to self (2N), every other
-  agent relative to self (2(N-1)): 14 at N=3. Dropped by default: mpe2's trailing comm entries
-  of the other agents (2 each), always zero because spread's agents are silent;
-  ``builtin_comm=True`` keeps them (18 at N=3) |
-| reward | ``reward="mpe2"`` (default), mpe2's: (1 - local_ratio) * global + local_ratio * local,
-  global = -sum over landmarks of the closest agent's distance, local = -(number of other agents
-  colliding with this one); different per agent unless local_ratio == 0 (then
-  ``shared_reward``). ``reward="team_sum"``, the original MPE's (the paper's): every agent gets
-  the sum over agents of (global + local), N * global - 2 * (colliding pairs); local_ratio is
-  not used (``shared_reward``) |
-| end | truncated after ``max_cycles`` steps (25); mpe2's ``terminate_on_success`` ends it early |
-| metrics | Table 2's readings (``spread_metrics``): ``min_dist_sum``: mean over the episode's steps
-  (the state after each step, not the initial one) of sum over landmarks of min over agents of
-  the distance; ``final_min_dist_sum``: that sum after the last step; ``min_dist_per_landmark``,
-  ``final_min_dist_per_landmark``: both / N; ``collisions``: number of (unordered agent pair,
-  step) with distance < sum of sizes (0.3), after each step; ``collisions_benchmark``: what
-  summing MADDPG's ``benchmark_data`` over steps and agents gives (every agent collides with
-  itself: steps * N + 2 * collisions); ``occupied_final``: landmarks with an agent within 0.1
-  after the last step; ``assignment_optimal`` (N <= 6): 1 if every agent ends nearest to its
-  landmark of the least-summed-distance pairing at the episode's start, else 0 |
-
-Scenario arguments (``curriculum``, ``num_agent_neighbors``, ...) pass through to mpe2.
+Spaces, rewards and Table 2's metrics: docs/ENVIRONMENTS.md, "mpe-spread".
 """
 
 from __future__ import annotations

@@ -1,24 +1,6 @@
-"""MPE Predator-Prey (mpe2 ``simple_tag_v3/v4``): 3 trained predators against one fixed-policy prey.
+"""MPE Predator-Prey (mpe2 ``simple_tag_v3/v4``): trained predators against one fixed-policy prey.
 
-The prey (mpe2's ``agent_0``, faster than the predators) is hidden inside the adapter: it is
-not in ``possible_agents`` and is driven by ``prey_policy(prey_observation) -> action``, by
-default the scripted ``EvadeNearestPredator`` (envs/mpe_tag_prey.py); a directory's path is a
-frozen learned prey (envs/frozen_actor.py, written by ``a3c2 freeze``).
-
-| agents | ``adversary_0`` .. ``adversary_{K-1}`` (default K=3), role ``adversary`` |
-| actions | Discrete(5), mpe2's: 0 no-op, 1 -x, 2 +x, 3 -y, 4 +y (no built-in comm in tag) |
-| observation | mpe2's, unchanged: own velocity (2), own position (2), each obstacle relative to
-  self (2 x 2), each other agent relative to self (2 x 3, the prey last), the prey's velocity
-  (2) = 16 |
-| reward | mpe2's: +10 to every predator for each (predator, prey) pair in contact after the step,
-  the same for all predators (``shared_reward``); the prey's reward is not reported |
-| end | truncated after ``max_cycles`` steps (25); mpe2's ``terminate_on_success`` ends it when
-  the prey is touched |
-| metrics | ``touches``: number of (predator, step) pairs in which that predator is in contact
-  with the prey (distance < 0.075 + 0.05) after the step, summed over the episode; it equals a
-  predator's episode return / 10 |
-Prey observation (input of ``prey_policy``): own velocity (2), own position (2), each obstacle
-relative to self (2 x 2), each predator relative to self (2 x 3) = 14, float32.
+The prey, spaces, reward and metrics: docs/ENVIRONMENTS.md, "mpe-tag".
 """
 
 from __future__ import annotations

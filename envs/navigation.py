@@ -1,14 +1,6 @@
 """POC Navigation: J agents on a toroidal grid must cover J beacons between them.
 
-| agents | ``agent_0`` .. ``agent_{J-1}`` (default J=2), broadcast communication |
-| actions | Discrete(5): up, down, right, left, stay |
-| observation | own (x, y), then every beacon's (x, y) |
-| reward | team reward, at the last step only: sum over beacons of (size/2 - d)/(size/2), d the plain
-  (unwrapped) Manhattan distance to the closest agent, capped at ``size`` as in the reference
-  (its search for the closest agent starts at the map size), so a term is in [-1, 1];
-  ``floor=False`` drops the cap (a far beacon's term then goes down to about -2.7) |
-| end | t >= 2*size (t = steps before this one: 31 steps at size 15) or every beacon covered |
-Beacons occupy distinct cells; agents start on distinct cells that hold no beacon.
+Spaces, reward and end: docs/ENVIRONMENTS.md, "navigation".
 """
 
 from __future__ import annotations

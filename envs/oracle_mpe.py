@@ -1,15 +1,8 @@
 """Scripted oracles of the native MPE environments: privileged steering on a core's arrays.
 
-Each ``*_oracle(core) -> actions [B, J] int64`` knows every goal (the landmark a speaker sees,
-the other agent's goal colour, the best landmark for each agent, the scripted prey's policy)
-and steers with mpe2's discrete moves. ``steer`` is a small model-predictive controller on
-mpe2's integration: every sequence of ``HORIZON`` moves followed by ``COAST`` steps without a
-push is played out from the agent's position and velocity, and the first move of the sequence
-whose positions stay closest to the target is taken; it speeds up while far and brakes in time
-(a proportional-derivative rule, found by search), so an agent arrives without overshooting.
-mpe-tag's predators instead try every joint move on copies of the whole world (prey included).
-mpe-tag-duel has no oracle of both sides at once; its scripted reference is both sides scripted:
-predators steering at the prey, the prey evading as mpe-tag's scripted one.
+Each ``*_oracle(core) -> actions [B, J] int64`` knows every goal and steers with mpe2's discrete
+moves through ``steer``, a small model-predictive controller on mpe2's integration; mpe-tag's
+predators try every joint move on copies of the world. docs/ENVIRONMENTS.md, "Reference bounds".
 """
 
 from __future__ import annotations

@@ -1,36 +1,6 @@
 """POC Pursuit: J predators on a toroidal grid capture scripted prey that flee.
 
-| agents | ``predator_0`` .. ``predator_{J-1}`` (default J=4), broadcast communication |
-| actions | Discrete(5): up, down, right, left, stay (``envs.grid_moves.MOVES``) |
-| observation | 2*view*view + 2 floats: a view x view window centred on the predator, toroidal, first the
-  predator channel then the prey channel (1 where one stands; the predator sees itself in the
-  centre), flattened as ``[channel, dx, dy]`` with dx, dy = -view//2 .. view//2; then its own
-  centred coordinates ((x - size//2) / (size//2), (y - size//2) / (size//2)) in [-1, 1] |
-| reward | team reward, the same for every predator: -0.1 per step, +1 per prey captured, -0.5 per
-  predator respawned by a collision (a cell holding two or more predators after they move) |
-| end | every prey captured (terminated), or ``step_limit`` steps (default 100; truncated) |
-
-One step, in order:
-1. predators move (toroidal);
-2. capture: every prey on a predator's cell is removed (+1 each);
-3. collisions, ``collision_rule="reference"`` (the reference simulator's): on a cell holding k >= 2
-   predators, the first k - 1 by index are respawned and each costs -0.5; the last stays.
-   ``"all"``: the cell costs -0.5 once and every predator on it is respawned. A respawn is one
-   predator after the other by index, on a uniformly drawn cell holding no predator and no prey
-   (the cells they left count as taken, so they never meet again there);
-4. every prey left steps one cell away from its closest predator (toroidal Manhattan distance;
-   equally close predators are told apart at random). Like the reference simulator it steps on
-   the axis where it is closer to that predator (both raise the distance by one; this one also
-   takes it off the predator's row or column): |dx| > |dy| moves in y, |dx| < |dy| in x, a tie
-   on a random axis; a zero offset on the chosen axis gives a random direction on it;
-5. capture again (a prey that walked onto a predator);
-6. a prey that landed on another prey's cell (the higher index) is moved to a random free cell,
-   as the reference simulator does, so two prey never share a cell.
-
-Every random draw of an episode (tie breaks, directions, respawn cells) is taken from the copy's
-generator at reset, one row per step, so the step path has no per-copy Python loop and a copy's
-trajectory never depends on how many copies run beside it.
-``state()``: predator (x, y) pairs, prey (x, y) pairs (-1, -1 once captured), steps taken.
+Spaces, rewards, the order of a step and the state: docs/ENVIRONMENTS.md, "pursuit".
 """
 
 from __future__ import annotations

@@ -1,18 +1,8 @@
 """Scripted teams that know only what a learned team knows: the fair reference for communication.
 
-An oracle (``envs/oracle_poc.py``) reads privileged state, such as the hidden cell itself. A
-scripted team here sees what a trained A3C2 team sees and nothing more: each agent's own
-observation at t, and its teammates' observations at t - 1, as a perfect channel would carry
-them (a message is sent at t - 1 and heard at t; nothing is heard at an episode's first step).
-Like the preset's feed-forward actors it keeps no memory of its own. Its protocol is written
-by hand, so it shows what good communication is worth on the same information; it is a strong
-reference, not a bound: a better protocol may exist.
-
-A team is ``team(core) -> actions [B, J] int64``, called before every step, the same shape as
-an oracle; the core is read only through ``observe()`` and the episode clock ``t`` (to know
-when a copy has started a new episode, as the channel's rc_initial tells a learned agent), or,
-for mpe-spread, through what each agent's own observation holds (its position and velocity,
-every landmark's position).
+Each agent sees its own observation at t and its teammates' at t - 1, as a perfect channel
+would carry them, and keeps no memory; a team is ``team(core) -> actions [B, J] int64``, called
+before every step. What each one does and scores: docs/ENVIRONMENTS.md, "Scripted teams".
 """
 
 from __future__ import annotations
@@ -39,9 +29,6 @@ class HiddenRewardSearchTeam:
     cell when it is found. Agent indices break the symmetry, as per-agent networks
     (``--sharing agent``) could; at an episode's first step nobody has been heard yet and
     everyone follows the cycle.
-
-    Measured (``a3c2 bounds --preset hidden-reward --episodes 2000``): a line 95.1, against 91.2
-    for every agent sweeping the cycle on its own and 92.7 for a 2 x 2 block.
     """
 
     def __init__(self, core):
@@ -82,16 +69,12 @@ class SpreadFixedPairingTeam:
     """Agent i always takes landmark i, whatever the layout, and steers there as the oracle does.
 
     This is the policy a team of per-agent networks (``--sharing agent``) settles on when it
-    breaks its symmetry without learning to assign the landmarks by the layout, steered well. Each agent reads only its own observation (its position and velocity, every
-    landmark); the steering is the oracle's plan on mpe2's integration (``envs.oracle_mpe.steer``),
+    breaks its symmetry without learning to assign the landmarks by the layout, steered well.
+    Each agent reads only its own observation (its position and velocity, every landmark); the
+    steering is the oracle's plan on mpe2's integration (``envs.oracle_mpe.steer``),
     and two landmarks closer than two agents are covered from a little off, as by the oracle.
     Unlike the oracle, an agent does not re-plan around the others' paths: it cannot see their
     velocities.
-
-    Measured (``a3c2 bounds --preset mpe-spread --policy scripted --episodes 1000``): min_dist_sum
-    0.78 per step (the oracle 0.56), 0.18 after the last step, 2.68 touching pairs an episode.
-    Even re-planning around the others' paths, a fixed pairing stays at 0.71 per step
-    (``spread_oracle(core, pairing)``): it walks to landmarks another agent was closer to.
     """
 
     def __init__(self, core):

@@ -1,59 +1,6 @@
 """POC Traffic Intersection: cars on a grid of one-way roads choose to stop or go at every step.
 
-| agents | ``car_0`` .. ``car_{J-1}`` (default J=40); a car is in the team only while it is on the
-  map (it joins on entering and leaves on exiting); local communication (``graph()``) |
-| actions | Discrete(2): 0 stop, 1 go |
-| observation | 4 floats in {-1, +1}: (turns at the next intersection, a car before it, a car after
-  it, a car on the crossing lane), +1 meaning yes, as in the reference simulator |
-| reward | per car: +0.1 moving, -0.5 stopping, -1 blocked by the car ahead, -10 crashing while going
-  straight through an intersection, -5 crashing while turning there |
-| end | every car has left the map (terminated), or ``step_limit`` steps (default 500; truncated) |
-
-Geometry (the reference simulator's). With r = ``road_size`` (3) and I = ``intersections`` (6) the
-map is G = r*I + r - 1 = 20 cells square. I horizontal roads, at y = r*k + r - 1 (2, 5, .., 17),
-carry cars east (+x); I vertical roads, at x = r*k + r - 1, carry cars south (+y). Along a road,
-the cell a with a % r == r - 1 is an intersection, the one before it (a % r == r - 2) its
-approach, the one after it (a % r == 0) its exit; with r = 3 there are no other cells.
-- A car never stands on an intersection: from an approach, going straight jumps two cells to the
-  exit on its own road, turning jumps diagonally (+1, +1) to the exit on the crossing road, which
-  it then follows. So at intersection (X, Y) the eastbound approach (X-1, Y) and the southbound
-  approach (X, Y-1) compete for (X+1, Y) (east straight, south turning) and (X, Y+1) (east
-  turning, south straight); two straight cars never meet.
-- A crash is going (action 1) from an approach to a destination that is occupied, by a car that
-  stood there and did not move on or by the competing approach car that took it first in this
-  step (-10 straight, -5 turning). The car stays where it is; nothing is removed. Only the second
-  kind is counted as a ``collision`` in the metrics; every crash is counted as a ``crash``.
-- Elsewhere, going to an occupied next cell is being blocked (-1); the car stays.
-- Cars move front first, as in the reference (decreasing x + y, lower index first on a tie), so a
-  line of cars that all go advances together, and of two cars going for the same exit the lower
-  index wins. The last cell of a road (a = G - 1) is an approach whose destinations are off the
-  map: going there leaves the map (+0.1) and never crashes.
-- Each car picks at random (p = 0.5) whether it will turn at its next intersection, again after
-  each one it passes; the choices of an episode are drawn at reset from the copy's generator.
-
-Entry: the cars are shared out over the 2*I roads in index order (3 or 4 per road at J=40), the
-first I roads from the left, the others from the top. A road's cars wait in a queue in front of
-the map: the first at cell 0, each next one ``spacing`` cells behind the one ahead, spacing ~
-Geometric(``frequency``) >= 1 (after each cell one more with probability 1 - frequency: the
-reference's random gaps, a mean of 2 cells at 0.5). Waiting cars move up by themselves, one cell
-a step when the cell ahead is free; a car joins the team when it reaches cell 1, where its
-actions start to count. A car standing on cell 0 is seen (as a car before) but is not yet in the
-team and does not talk. An episode starts after the first such move (every road's first car on
-cell 1). Should the map ever empty while cars still wait, the queues are moved up at once to the
-next arrival (those idle steps would do nothing and are not counted).
-
-Observation of a car: on an approach, before = the cell behind it, after = its destination for
-its current turn choice, crossing = the approach of the crossing road at the same intersection;
-on an exit cell, before = the approach behind the intersection, after = the next cell, crossing =
-no (-1); on any other cell (road_size > 3) before and after are the cells behind and ahead.
-``graph()``: a car hears exactly the team cars on those three cells, each by its role (1 the car
-before, 2 the car after, 3 the crossing car: ``graph_roles`` = 3), so that a receiver can keep
-one input slot per role as the reference's cars do.
-``return_reference`` (an episode metric): the return as the reference simulator sums it, which
-also pays +0.1 per step to every car waiting in front of the map or already gone; the paper's
-Traffic curves are on this scale (a random policy: about -680 against -850 for ``return``).
-``state()``: per car (x, y, heading 0 east / 1 south, status 0 waiting / 1 driving / 2 left, turn
-choice +-1), then the steps taken.
+Spaces, rewards, geometry, entry, hearing and metrics: docs/ENVIRONMENTS.md, "traffic".
 """
 
 from __future__ import annotations

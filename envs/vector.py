@@ -31,6 +31,13 @@ class VecStep:
     # 1..R where the env names roles); None = all hear all
     episodes: list[dict] = field(default_factory=list)  # one record per episode finished at this step
 
+    @classmethod
+    def first(cls, obs: np.ndarray, alive: np.ndarray, graph: np.ndarray | None) -> VecStep:
+        """The step a reset returns: observations, and nothing taken or ended yet."""
+        b, j = alive.shape
+        return cls(obs, np.zeros((b, j), np.float32), np.zeros((b, j), bool), np.zeros(b, bool),
+                   np.zeros(b, bool), alive, graph)
+
 
 class VecEnv:
     """Interface of the vectorized environments (attributes are fixed after construction)."""
@@ -112,16 +119,7 @@ class NativeVecEnv(VecEnv):
         idx = np.arange(self.num_envs)
         self.core.reset_copies(idx, None if seed is None else [seed + b for b in idx])
         self._book = EpisodeBook(self.num_envs, self.shared_reward)
-        b, j = self.num_envs, self.num_agents
-        return VecStep(
-            obs=self.core.observe(),
-            rewards=np.zeros((b, j), np.float32),
-            agent_done=np.zeros((b, j), bool),
-            done=np.zeros(b, bool),
-            truncated=np.zeros(b, bool),
-            alive=self.core.alive().copy(),
-            graph=self.core.graph(),
-        )
+        return VecStep.first(self.core.observe(), self.core.alive().copy(), self.core.graph())
 
     def step(self, actions: np.ndarray) -> VecStep:
         actions = np.asarray(actions)
@@ -183,9 +181,7 @@ class ParallelVecEnv(VecEnv):
         for b in range(self.num_envs):
             self._reset_copy(b, None if seed is None else seed + b)
         self._book = EpisodeBook(self.num_envs, self.shared_reward)
-        b, j = self.num_envs, self.num_agents
-        return VecStep(self._obs.copy(), np.zeros((b, j), np.float32), np.zeros((b, j), bool),
-                       np.zeros(b, bool), np.zeros(b, bool), self._alive.copy(), self._graph())
+        return VecStep.first(self._obs.copy(), self._alive.copy(), self._graph())
 
     def step(self, actions: np.ndarray) -> VecStep:
         actions = np.asarray(actions)

@@ -21,12 +21,6 @@ from a3c2.team_builder import EnvShape, build_team
 from a3c2.wire import WireError, check_tensors
 
 
-class PushRefused(Exception):
-    def __init__(self, code: str, detail: str):
-        super().__init__(f"{code}: {detail}")
-        self.code, self.detail = code, detail
-
-
 class ParameterServerCore:
     """The global networks and Adam: validates each pushed gradient, applies it, hands out versions."""
 
@@ -61,11 +55,10 @@ class ParameterServerCore:
         with self._lock:
             try:
                 staleness = self._validate(push)
-            except (PushRefused, WireError) as error:
-                refused = error if isinstance(error, PushRefused) else PushRefused(error.code, error.message)
-                self.rejected[refused.code] += 1
+            except WireError as error:
+                self.rejected[error.code] += 1
                 params = self._snapshot_locked().params if push.want_params else None
-                return PushReply(False, self.version, params, refused.code, refused.detail)
+                return PushReply(False, self.version, params, error.code, error.message)
             self._apply(push.grads)
             self.last_push[push.worker] = push.push_id
             self.staleness_sum += staleness
@@ -85,12 +78,12 @@ class ParameterServerCore:
 
     def _validate(self, push: GradientPush) -> int:
         if push.push_id <= self.last_push.get(push.worker, 0):
-            raise PushRefused("duplicate", f"push {push.push_id} of {push.worker} was already applied")
+            raise WireError("duplicate", f"push {push.push_id} of {push.worker} was already applied")
         if push.base_version > self.version or push.base_version < 0:
-            raise PushRefused("bad_version", f"base version {push.base_version} is not one this server issued")
+            raise WireError("bad_version", f"base version {push.base_version} is not one this server issued")
         staleness = self.version - push.base_version
         if staleness > self.cfg.train.max_staleness:
-            raise PushRefused("stale", f"computed on version {push.base_version}, {staleness} behind")
+            raise WireError("stale", f"computed on version {push.base_version}, {staleness} behind")
         check_groups_of_arrays(push.grads)
         check_tensors(push.grads, self.expected)
         return staleness
@@ -167,8 +160,8 @@ class ParameterServerCore:
 def check_groups_of_arrays(grads) -> None:
     """``check_tensors`` takes maps of arrays; anything else is malformed, not a crash."""
     if not isinstance(grads, dict) or not all(isinstance(t, dict) for t in grads.values()):
-        raise PushRefused("malformed", "gradients must be a map of groups of named arrays")
+        raise WireError("malformed", "gradients must be a map of groups of named arrays")
     for g, tensors in grads.items():
         for n, arr in tensors.items():
             if not isinstance(arr, np.ndarray):
-                raise PushRefused("malformed", f"{g}/{n} is a {type(arr).__name__}, not an array")
+                raise WireError("malformed", f"{g}/{n} is a {type(arr).__name__}, not an array")

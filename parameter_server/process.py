@@ -1,22 +1,5 @@
-"""The parameter server as a process: a Zenoh shell around ``ParameterServerCore`` (the way
-Sample Factory's ``LearnerWorker`` wraps its ``Learner``).
-
-Three kinds of threads, and what each may do:
-
-* Zenoh's threads run the callbacks. They only enqueue: a query goes on ``requests``, a stats
-  sample or a liveliness change on ``events``. A slow update never blocks the network.
-* The one update thread takes each query from ``requests``, decodes and validates it, applies
-  it to the core, replies (``reply`` or ``reply_err``) and drops it. It is the only writer of
-  the parameters, so a push is applied whole or not at all and versions are strictly ordered.
-* The main thread (``serve``) folds statistics and membership into the run log, writes a
-  metrics line every ``log_interval`` and a checkpoint every ``checkpoint_interval`` updates,
-  and watches the step and time limits and the stop request (a signal). Checkpoints are written
-  here, not on the update thread, so updates go on while the disk is busy.
-
-At a limit or on a stop request it refuses further pushes (code ``stopping``), publishes
-``ctl/stop``, gives the workers a moment to leave, then writes the last metrics line and the
-final checkpoint.
-"""
+"""The parameter server as a process: a Zenoh shell around ``ParameterServerCore``; its threads
+and its stop are docs/PROTOCOL.md's "Behaviour"."""
 
 from __future__ import annotations
 
@@ -110,9 +93,9 @@ class ParameterServerProcess:
             s.declare_queryable(k.ps_params, lambda q: self.requests.put(("params", q))),
             s.declare_queryable(k.ps_status, lambda q: self.requests.put(("status", q))),
             s.declare_subscriber(k.stats_all, lambda sample: self.events.put(
-                ("stats", str(sample.key_expr), sample.payload.to_bytes()))),
+                (self._on_stats, str(sample.key_expr), sample.payload.to_bytes()))),
             s.liveliness().declare_subscriber(k.alive_workers, lambda sample: self.events.put(
-                ("alive", sample.kind, str(sample.key_expr))), history=True),
+                (self._on_liveliness, sample.kind, str(sample.key_expr))), history=True),
             s.liveliness().declare_token(k.alive_ps),
         ]
 
@@ -200,15 +183,9 @@ class ParameterServerProcess:
 
     # --- events on the main thread ----------------------------------------------------------
     def _drain_events(self) -> None:
-        while True:
-            try:
-                event = self.events.get_nowait()
-            except queue.Empty:
-                return
-            if event[0] == "stats":
-                self._on_stats(event[1], event[2])
-            else:
-                self._on_liveliness(event[1], event[2])
+        while not self.events.empty():  # the main thread is the only reader
+            handle, *args = self.events.get_nowait()
+            handle(*args)
 
     def _on_stats(self, key: str, data: bytes) -> None:
         try:
@@ -274,9 +251,8 @@ class ParameterServerProcess:
             "agent_steps": self.log.agent_steps,
             "episodes": self.log.episodes,
             "max_steps": self.core.cfg.train.max_steps,
-            "return_mean": protocol.finite_or_none(line.get("return_mean", float("nan"))),
-            "env_steps_per_s": protocol.finite_or_none(line.get("env_steps_per_s", float("nan"))),
-            "updates_per_s": protocol.finite_or_none(line.get("updates_per_s", float("nan"))),
+            **{name: protocol.finite_or_none(line.get(name, float("nan")))
+               for name in ("return_mean", "env_steps_per_s", "updates_per_s")},
             "uptime_s": time.monotonic() - self.started,
             "stopping": self.stopping.is_set(),
         }

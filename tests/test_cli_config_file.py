@@ -13,7 +13,7 @@ from click.testing import CliRunner
 from a3c2.cli import main
 from a3c2.cli.options import config_from_options
 from a3c2.cli.server import build_core
-from a3c2.config import ConfigError, config_from_file, config_from_preset
+from a3c2.config import ConfigError, config_from_preset, deployment_from_file
 
 # Small and fast, with fields no training flag carried before (they must travel in the file).
 SMALL = {"model.size_x": 1, "model.comm_channels": 2, "train.envs_per_worker": 4, "train.workers": 1,
@@ -77,14 +77,14 @@ def test_train_and_server_read_a_file_the_same_way(tmp_path, run_config):
 def test_a_toml_file_of_bare_keys_is_one_table_named_after_the_file(tmp_path):
     path = tmp_path / "bare.toml"
     path.write_text(ROW.replace("[mine]\n", ""))
-    cfg = config_from_file(path)
+    cfg = deployment_from_file(path)[0]
     assert cfg.preset == "bare" and cfg.model.comm_channels == 3 and cfg.train.max_steps == 40
 
 
 def test_a_whole_float_passes_for_an_int_and_an_int_for_a_float(tmp_path):
     path = tmp_path / "f.toml"
     path.write_text('env = "hidden-reward"\nmax_steps = 2e6\nlr = 1\n')
-    cfg = config_from_file(path)
+    cfg = deployment_from_file(path)[0]
     assert cfg.train.max_steps == 2e6 and cfg.train.lr == 1
 
 
@@ -123,4 +123,4 @@ def test_the_reader_names_the_file_in_every_error(tmp_path):
     path = tmp_path / "c.toml"
     path.write_text('env = "hidden-reward"\nworkers = true\n')
     with pytest.raises(ConfigError, match=f"--config {path}: train.workers must be int, got True"):
-        config_from_file(path)
+        deployment_from_file(path)[0]

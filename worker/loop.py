@@ -87,14 +87,10 @@ class WorkerLoop:
         torch.set_num_threads(1)
         while not self.stop_event.is_set() and self.run_once():
             pass
-        self.finish_pending()
-        self.flush_report()
-
-    def finish_pending(self) -> None:
-        """Wait for the push still in flight, so the last gradient is applied or refused."""
-        if self._pending is not None:
+        if self._pending is not None:  # wait for it, so the last gradient is applied or refused
             self._take(self._pending.result())
             self._pending = None
+        self.flush_report()
 
     def close(self) -> None:
         if self._pusher is not None:

@@ -52,7 +52,6 @@ def open_worker_session(connect: list[str], config_file: str | None, stop: threa
         return session
 
 
-
 def run_worker(session: zenoh.Session, run: str, worker_id: str, stop: threading.Event,
                envs_per_worker: int | None = None, seed: int | None = None) -> str:
     """Train until told to stop; returns why it stopped."""
@@ -93,4 +92,3 @@ def worker_config(config: dict, envs_per_worker: int | None) -> Config:
 def _on_stop(sample: zenoh.Sample, run: str, stop: threading.Event) -> None:
     if is_stop(sample.payload.to_bytes(), run):
         stop.set()
-

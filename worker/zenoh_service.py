@@ -1,18 +1,6 @@
-"""``ParameterService`` over Zenoh: the worker loop's calls as queries and publications.
-
-* ``fetch``  -> query ``ps/params``: the version, the parameters and the run's config.
-* ``push``   -> query ``ps/update`` with the gradients (one float32 buffer per group) and
-  ``want_params``, so one round trip is push + sync. Pushes are numbered per worker process
-  (with a random incarnation, so a restarted worker's push 1 is not a retry of the old one's).
-* ``report`` -> publication on ``stats/<id>`` with ``CongestionControl.DROP``: statistics
-  may be lost under congestion, gradients never are.
-
-A server that does not answer (absent, restarting, killed) is waited for with backoff; the
-worker says so once on stderr and once when it is back. A push is retried with the same bytes
-(same push id), so the server's dedup makes a retry safe. A refused push (``stale``,
-``bad_version`` after a server restarted from an older checkpoint, ``duplicate`` when a retry
-had been applied, anything else) re-fetches the parameters and the loop carries on.
-"""
+"""``ParameterService`` over Zenoh: ``fetch`` and ``push`` as queries on ``ps/params`` and
+``ps/update``, ``report`` as a publication on ``stats/<id>``; waiting, retries and refusals are
+docs/PROTOCOL.md's "Behaviour"."""
 
 from __future__ import annotations
 
@@ -87,20 +75,13 @@ class ZenohParameterService:
 
     def fetch(self) -> Snapshot:
         while True:
-            self._raise_if_stopped()
-            result = self._query(self.keys.ps_params, None, FETCH_TIMEOUT_S)
-            if result is None:
+            reply = self._ask(self.keys.ps_params, None, FETCH_TIMEOUT_S, "ps/params",
+                              protocol.decode_params_reply)
+            if isinstance(reply, protocol.Refusal):
+                self.server.wait(f"ps/params refused: {reply.code}: {reply.detail}")
                 continue
-            ok, payload = result
-            try:
-                if not ok:
-                    refusal = protocol.decode_refusal(payload, self.keys.run)
-                    self.server.wait(f"ps/params refused: {refusal.code}: {refusal.detail}")
-                    continue
-                reply = protocol.decode_params_reply(payload, self.keys.run, self._shapes)
-            except WireError as error:
-                self.server.wait(f"unreadable reply on ps/params: {error}")
-                continue
+            if reply is None:
+                raise StopRequested("the run is over")
             self.server.answered()
             if reply.stop:
                 self.stop.set()
@@ -110,42 +91,41 @@ class ZenohParameterService:
 
     def push(self, push: GradientPush) -> PushReply:
         payload = protocol.encode_push(self.keys.run, self.incarnation, push)  # the same bytes on every retry
-        while True:
-            if self.stop.is_set():
-                return PushReply(False, self.version, stop=True)
-            result = self._query(self.keys.ps_update, payload, PUSH_TIMEOUT_S)
-            if result is None:
-                continue
-            ok, data = result
-            try:
-                refusal = None if ok else protocol.decode_refusal(data, self.keys.run)
-                reply = protocol.decode_push_reply(data, self.keys.run, self._shapes) if ok else None
-            except WireError as error:
-                # Retried with the same push id: the server's dedup makes that safe.
-                self.server.wait(f"unreadable reply on ps/update: {error}")
-                continue
-            self.server.answered()
-            if refusal is not None:
-                return self._refused(refusal)
-            self.version = reply.version
-            return PushReply(True, reply.version, reply.params, stop=reply.stop)
+        reply = self._ask(self.keys.ps_update, payload, PUSH_TIMEOUT_S, "ps/update",
+                          protocol.decode_push_reply)
+        if reply is None:
+            return PushReply(False, self.version, stop=True)
+        self.server.answered()
+        if isinstance(reply, protocol.Refusal):
+            return self._refused(reply)
+        self.version = reply.version
+        return PushReply(True, reply.version, reply.params, stop=reply.stop)
 
     def report(self, report: WorkerReport) -> None:
         self._stats.put(protocol.encode_stats(self.keys.run, report))
 
     # --- waiting and refusals ----------------------------------------------------------------
-    def _query(self, key: str, payload: bytes | None, timeout: float) -> tuple[bool, bytes] | None:
-        """The first reply, or None after waiting a backoff step because nobody answered. A reply
-        counts as the server's answer (``ServerWait.answered``) only once it has decoded."""
-        try:
-            result = query(self.session, key, payload, timeout)
-        except TransportError as error:
-            self.server.wait(str(error))
-            return None
-        if result.timed_out:
-            self.server.wait(f"no answer on {key}")
-            return None
-        return result.ok, result.payload
+    def _ask(self, key: str, payload: bytes | None, timeout: float, name: str, decode_reply):
+        """The first reply that decodes (``decode_reply``'s, or a ``Refusal``); None once stopped.
+        While nobody answers, or a reply does not decode, it waits a backoff step and sends the
+        same bytes again (for a push the server's dedup makes that safe). A reply counts as the
+        server's answer (``ServerWait.answered``) only once it has decoded: the caller says so."""
+        while not self.stop.is_set():
+            try:
+                result = query(self.session, key, payload, timeout)
+            except TransportError as error:
+                self.server.wait(str(error))
+                continue
+            if result.timed_out:
+                self.server.wait(f"no answer on {key}")
+                continue
+            try:
+                if not result.ok:
+                    return protocol.decode_refusal(result.payload, self.keys.run)
+                return decode_reply(result.payload, self.keys.run, self._shapes)
+            except WireError as error:
+                self.server.wait(f"unreadable reply on {name}: {error}")
+        return None
 
     def _refused(self, refusal: protocol.Refusal) -> PushReply:
         code, detail = refusal.code, refusal.detail
@@ -157,10 +137,6 @@ class ZenohParameterService:
             self.say(f"push refused ({code}: {detail}); fetching the current parameters")
         snapshot = self.fetch()
         return PushReply(False, snapshot.version, snapshot.params, code, detail)
-
-    def _raise_if_stopped(self) -> None:
-        if self.stop.is_set():
-            raise StopRequested("the run is over")
 
     def close(self) -> None:
         self._stats.undeclare()

@@ -8,7 +8,7 @@ import click
 
 import envs
 from a3c2.cli.errors import UserError, user_errors
-from a3c2.cli.options import apply_options
+from a3c2.cli.options import apply_options, env_arg_option
 from a3c2.config import Config, ConfigError, EnvConfig, config_from_preset
 from a3c2.evaluation import result_lines
 from a3c2.policy_bounds import POLICIES, measure
@@ -59,8 +59,7 @@ def chosen_policies(env: EnvConfig, policy: str) -> tuple[str, ...]:
 @click.command("bounds")
 @click.option("--preset", default=None, help="take the environment and its arguments from a preset")
 @click.option("--env", "env_name", default=None, help="environment name (see `a3c2 envs`)")
-@click.option("--env-arg", "env_args", multiple=True, metavar="KEY=VALUE",
-              help="environment constructor argument (JSON value), repeatable")
+@env_arg_option
 @click.option("--episodes", default=100, show_default=True, type=int)
 @click.option("--seed", default=12345, show_default=True, type=int)
 @click.option("--policy", default="all", show_default=True, type=click.Choice([*POLICIES, "both", "all"]),
@@ -75,8 +74,5 @@ def bounds_command(preset, env_name, env_args, episodes, seed, policy, as_json):
     env = env_config(preset, env_name, env_args)
     chosen = chosen_policies(env, policy)
     results = {name: measure(env.name, name, episodes, seed, **env.kwargs) for name in chosen}
-    if as_json:
-        click.echo(json.dumps(results))
-        return
-    for result in results.values():
-        click.echo("\n".join(result_lines(result)))
+    lines = [line for result in results.values() for line in result_lines(result)]
+    click.echo(json.dumps(results) if as_json else "\n".join(lines))

@@ -8,7 +8,18 @@ import click
 import numpy as np
 
 import envs
+from a3c2.cli.bounds import bounds_command
+from a3c2.cli.deploy import deploy
 from a3c2.cli.errors import user_errors
+from a3c2.cli.evaluate import evaluate_command
+from a3c2.cli.freeze import freeze_command
+from a3c2.cli.plot import plot_command
+from a3c2.cli.presets import presets_command
+from a3c2.cli.render import render_command
+from a3c2.cli.server import server
+from a3c2.cli.status import status
+from a3c2.cli.train import train
+from a3c2.cli.worker import worker
 from a3c2.policy_bounds import random_policy
 
 
@@ -58,25 +69,9 @@ def rollout(env_name, episodes, num_envs, seed):
     vec.close()
 
 
-def _register() -> None:
-    from a3c2.cli.bounds import bounds_command
-    from a3c2.cli.deploy import deploy
-    from a3c2.cli.evaluate import evaluate_command
-    from a3c2.cli.freeze import freeze_command
-    from a3c2.cli.plot import plot_command
-    from a3c2.cli.presets import presets_command
-    from a3c2.cli.render import render_command
-    from a3c2.cli.server import server
-    from a3c2.cli.status import status
-    from a3c2.cli.train import train
-    from a3c2.cli.worker import worker
-
-    for command in (train, evaluate_command, bounds_command, plot_command, freeze_command, presets_command,
-                    render_command, deploy, server, worker, status):
-        main.add_command(command)
-
-
-_register()
+for command in (train, evaluate_command, bounds_command, plot_command, freeze_command,
+                presets_command, render_command, deploy, server, worker, status):
+    main.add_command(command)
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,9 +1,5 @@
-"""``a3c2 deploy``: run a trained team as Zenoh nodes, one per agent, over a lossy channel.
-
-``a3c2 deploy DIR [flags]`` is short for ``a3c2 deploy run DIR [flags]``: the world node here and
-one process per agent on loopback. ``a3c2 deploy world DIR`` and ``a3c2 deploy agent --id ID DIR``
-run one node each, for teams spread over machines (same ``--run`` everywhere).
-"""
+"""``a3c2 deploy``: run a trained team as Zenoh nodes, one per agent, over a lossy channel (the
+``deploy`` group's help says which subcommand runs which nodes)."""
 
 from __future__ import annotations
 
@@ -61,8 +57,8 @@ def deploy():
     """
 
 
-def _checkpoint_arg(fn):
-    return click.argument("run_dir", metavar="CHECKPOINT_DIR", type=click.Path(path_type=Path))(fn)
+_checkpoint_arg = click.argument("run_dir", metavar="CHECKPOINT_DIR",
+                                 type=click.Path(path_type=Path))
 
 
 def _loaded(run_dir: Path, p_loss, noise, p_jumble) -> tuple[Config, dict, dict]:
@@ -78,10 +74,7 @@ def _deploy_config(options: dict, base: DeployConfig | None = None) -> DeployCon
 
 
 def _echo(result: dict, as_json: bool) -> None:
-    if as_json:
-        click.echo(json.dumps(_json_safe(result)))
-    else:
-        click.echo("\n".join(describe(result)))
+    click.echo(json.dumps(_json_safe(result)) if as_json else "\n".join(describe(result)))
 
 
 def _json_safe(value):

@@ -41,7 +41,4 @@ def evaluate_command(run_dir, episodes, seed, sample, p_loss, noise, p_jumble, e
     torch.set_num_threads(1)
     result = evaluate(cfg, team, episodes, seed, greedy=not sample)
     result["checkpoint_version"] = meta.get("version")
-    if as_json:
-        click.echo(json.dumps(result))
-        return
-    click.echo("\n".join(result_lines(result)))
+    click.echo(json.dumps(result) if as_json else "\n".join(result_lines(result)))

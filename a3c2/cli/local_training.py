@@ -1,10 +1,5 @@
-"""Training on this machine in one process: the server core and the worker loops as threads.
-
-A3C style, without Zenoh: the baseline the distributed form is measured against, the fast path
-of tests, and the trainer behind ``a3c2 train --in-process`` and ``a3c2.api.train``. (Issue 15
-puts this runner in ``a3c2``, so the CLI and the Python API share it; it is the one module of
-``a3c2`` besides ``process_training`` that wires in ``parameter_server`` and ``worker``.)
-"""
+"""Training on this machine in one process: the server core and the worker loops as threads
+(docs/INTERNALS.md, "a3c2/cli/local_training.py")."""
 
 from __future__ import annotations
 

@@ -1,11 +1,5 @@
-"""Options that several commands share, generated from the config tree (``a3c2.config``).
-
-Each field of ``SECTIONS`` is a training flag of ``a3c2 train`` and ``a3c2 server``, each field of
-``DeployConfig`` a flag of the deploy commands: ``--field-name`` (``--field-name/--no-field-name``
-for a boolean) unless the field declares its own, typed by its annotation (a ``Literal`` is a
-``click.Choice``), its help the docstring under the field. A flag not given is None, so the value
-of a preset or a file stays.
-"""
+"""Options that several commands share, generated from the config tree (``a3c2.config``;
+docs/INTERNALS.md, "a3c2/cli/options.py")."""
 
 from __future__ import annotations
 
@@ -17,14 +11,12 @@ from pathlib import Path
 import click
 
 from a3c2.cli.errors import user_errors
-from a3c2.config import (SECTIONS, ChannelConfig, Config, ConfigError, DeployConfig, choices, config_from_file,
-                         config_from_preset, field_docs)
+from a3c2.config import (FAULTS, SECTIONS, ChannelConfig, Config, ConfigError, DeployConfig,
+                         choices, config_from_preset, deployment_from_file, field_docs)
 from a3c2.keys import validate_name
 
 DEFAULT_RUN = "default"
 LISTEN_HELP = "a Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)"
-# What `a3c2 eval` and `a3c2 deploy` may change in a trained run's channel: its faults.
-FAULTS = ("p_loss", "noise", "p_jumble")
 
 
 def flag_of(cls, f: dataclasses.Field) -> str | None:
@@ -134,7 +126,7 @@ def config_of_file(path: Path, preset: str | None, env: str | None, paper: bool 
     """The config a --config file holds (no --preset, --env or --paper beside it: the file says all)."""
     if preset is not None or env is not None or paper:
         raise ConfigError("--config holds the preset and the env: give it without --preset or --env (or --paper)")
-    return config_from_file(path)
+    return deployment_from_file(path)[0]
 
 
 def apply_options(cfg: Config, env_args, options: dict) -> Config:

@@ -47,7 +47,4 @@ def _text(d: dict) -> str:
 def presets_command(as_json):
     """List every preset: environment, agents, CC, budget, departures from Table 1, expected result."""
     rows = [describe(name) for name in preset_names()]
-    if as_json:
-        click.echo("\n".join(json.dumps(r) for r in rows))
-    else:
-        click.echo("\n".join(_text(r) for r in rows))
+    click.echo("\n".join(json.dumps(r) if as_json else _text(r) for r in rows))

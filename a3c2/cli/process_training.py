@@ -1,10 +1,5 @@
-"""Training on this machine with processes: one ``a3c2 server`` and N ``a3c2 worker`` on loopback.
-
-A fresh run name and a free port; the run directory is the server's. The children ignore SIGINT,
-so Ctrl-C reaches only this process, which stops the server (SIGTERM: it refuses new pushes,
-publishes ctl/stop, writes its checkpoint) and the workers then stop on ctl/stop, not on a
-signal race. Behind ``a3c2 train`` and ``a3c2.api.train(..., processes=True)``.
-"""
+"""Training on this machine with processes: one ``a3c2 server`` and N ``a3c2 worker`` on loopback
+(docs/INTERNALS.md, "a3c2/cli/process_training.py")."""
 
 from __future__ import annotations
 
@@ -65,7 +60,7 @@ def _run(cfg: Config, flags: list[str], out: Path, progress: bool, workers_seed:
         failure = _supervise(server, workers)
     except KeyboardInterrupt:
         print("interrupted: stopping the server (it writes a checkpoint) and the workers", file=sys.stderr)
-    except ServerFailed as e:
+    except TrainingFailed as e:
         failure = str(e)
     finally:
         # A second Ctrl-C must not cut the shutdown short: the server is writing the checkpoint.
@@ -79,10 +74,6 @@ def _run(cfg: Config, flags: list[str], out: Path, progress: bool, workers_seed:
     if failure or server.returncode != 0:
         raise TrainingFailed(failure or f"the server exited with code {server.returncode}")
     return last_metrics_line(out)
-
-
-class ServerFailed(Exception):
-    pass
 
 
 def _interrupt(*_args):
@@ -108,8 +99,8 @@ def _wait_until_serving(server: subprocess.Popen) -> None:
                 threading.Thread(target=server.stdout.read, daemon=True).start()
                 return
         if server.poll() is not None:
-            raise ServerFailed(f"the server exited with code {server.returncode} before serving")
-    raise ServerFailed(f"the server did not start serving within {SERVER_START_TIMEOUT_S:g} s")
+            raise TrainingFailed(f"the server exited with code {server.returncode} before serving")
+    raise TrainingFailed(f"the server did not start serving within {SERVER_START_TIMEOUT_S:g} s")
 
 
 def _supervise(server: subprocess.Popen, workers: list[subprocess.Popen]) -> str:

@@ -1,11 +1,5 @@
-"""``a3c2 server``: the parameter server of one run as a process on a Zenoh network.
-
-It owns the global networks and Adam (``ParameterServerCore``) and serves them on
-``a3c2/<run>/ps/*`` until the step or time limit, SIGINT or SIGTERM; then it tells the workers
-to stop (``ctl/stop``), writes the final checkpoint and exits 0. ``--resume`` continues the run
-in ``--out`` from its last checkpoint: parameters, Adam state, version, push numbering and the
-env-step and episode counters.
-"""
+"""``a3c2 server``: the parameter server of one run as a process on a Zenoh network (what it
+serves, when it stops, what ``--resume`` restores: README.md, "Distributed training")."""
 
 from __future__ import annotations
 
@@ -62,7 +56,10 @@ def server(preset, env_name, env_args, run, listen, connect, zenoh_config, out, 
         session = open_session(connect, listen, zenoh_config, connect_timeout_s=CONNECT_TIMEOUT_S if connect else None)
     with session:
         if out is not None:
-            write_run_config(out, core.cfg, fresh=not resume)
+            if not resume:
+                with user_errors(ConfigError):
+                    run_dir.require_new(out, RESUME_ADVICE)
+            run_dir.write_config(out, core.cfg)
         process = ParameterServerProcess(core, session, run, out, counters, progress)
         install_stop_signals(process.request_stop)
         where = ", ".join(listen) or "the Zenoh config's endpoints"
@@ -108,11 +105,3 @@ def resumed_core(preset, env_args, options, out: Path | None, env: str | None = 
     except ValueError as e:
         raise ConfigError(f"cannot resume from {out}: {e}") from None
     return core, meta.get("counters", {})
-
-
-def write_run_config(out: Path, cfg: Config, fresh: bool) -> None:
-    """config.json of the run (a resumed run may change its limits)."""
-    if fresh:
-        with user_errors(ConfigError):
-            run_dir.require_new(out, RESUME_ADVICE)
-    run_dir.write_config(out, cfg)

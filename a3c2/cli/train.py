@@ -1,11 +1,5 @@
-"""``a3c2 train``: one command, one machine, no other service to start.
-
-By default it starts ``a3c2 server`` and ``--workers`` ``a3c2 worker`` processes on loopback, on
-a fresh run name and a free port, and stops them together (``a3c2.cli.process_training``); the run
-directory is the server's. ``--in-process`` (``a3c2.cli.local_training``) keeps the server core and
-the worker loops as threads of one process instead (A3C style, no Zenoh): the baseline the
-distributed form is measured against, and the fast path of tests.
-"""
+"""``a3c2 train``: one command, one machine, no other service to start: a server and worker
+processes on loopback, or ``--in-process`` threads (README.md, "Distributed training")."""
 
 from __future__ import annotations
 

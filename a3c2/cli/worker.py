@@ -1,9 +1,5 @@
-"""``a3c2 worker``: one worker process of a run, on any machine that reaches the server.
-
-It needs no preset: the run's config comes from the server with the parameters. It waits (with
-backoff, saying so once) while the server is not there, carries on when it comes back, and
-exits 0 when the run is over (``ctl/stop``) or on SIGTERM / SIGINT.
-"""
+"""``a3c2 worker``: one worker process of a run, on any machine that reaches the server; its config
+comes from the server, and it waits while the server is away (README.md, "Distributed training")."""
 
 from __future__ import annotations
 

@@ -1,15 +1,5 @@
 """The training conversation: every message of workers, the parameter server and ``a3c2 status``,
-both sides of each (docs/PROTOCOL.md has the fields).
-
-Each side checks what it reads as strictly as the other: a push and a reply are both refused
-(``WireError`` with a stable code) when a field is missing or mistyped, or when an array is not
-finite float32 of the expected shape. The server counts a refused request and answers it with
-an ``error``; a worker takes a refused reply for a server that is not sane yet and waits.
-
-Parameters are the largest payloads and every push makes a new version, so the parameters of a
-version are packed once (``ParamBytes``) and spliced as raw msgpack into every reply of that
-version (``pack_with_blobs``) instead of being packed again per reply.
-"""
+both sides of each (the fields: docs/PROTOCOL.md; the design: docs/INTERNALS.md)."""
 
 from __future__ import annotations
 
@@ -38,8 +28,7 @@ MAX_STATUS_BYTES = 1 << 24
 Shapes = dict[str, dict[str, tuple[tuple[int, ...], str]]]
 
 
-# ---------------------------------------------------------------------------------------------
-# push: worker -> server, the payload of a query on ps/update
+# --- push: worker -> server, the payload of a query on ps/update ---------------------------------
 
 
 def request_limit_bytes(expected: Shapes) -> int:
@@ -92,8 +81,7 @@ def _name(message: dict, field: str) -> str:
         raise WireError("malformed", str(error)) from None
 
 
-# ---------------------------------------------------------------------------------------------
-# Replies: server -> worker
+# --- Replies: server -> worker -------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -157,18 +145,14 @@ def pack_with_blobs(fields: dict[str, Any], blobs: dict[str, bytes]) -> bytes:
     return b"".join(parts)
 
 
-def _header(kind: str, run: str) -> dict[str, Any]:
-    # Spliced replies cannot go through wire.encode_message; this is the same header.
-    return {"schema": wire.SCHEMA_VERSION, "kind": kind, "run": run}
-
-
 def push_reply(run: str, version: int, staleness: int, params: bytes | None) -> bytes:
-    fields = {**_header(PUSH_REPLY, run), "accepted": True, "version": version, "staleness": staleness, "stop": False}
+    fields = {**wire.header(PUSH_REPLY, run), "accepted": True, "version": version,
+              "staleness": staleness, "stop": False}
     return pack_with_blobs(fields, {"params": params} if params is not None else {})
 
 
 def params_reply(run: str, version: int, params: bytes, config: dict, stop: bool) -> bytes:
-    fields = {**_header(PARAMS, run), "version": version, "config": config, "stop": stop}
+    fields = {**wire.header(PARAMS, run), "version": version, "config": config, "stop": stop}
     return pack_with_blobs(fields, {"params": params})
 
 
@@ -199,17 +183,13 @@ def decode_refusal(data: bytes, run: str) -> Refusal:
 
 def _params(message: dict, expected: Shapes | None) -> Arrays:
     groups = wire.decode_tensor_groups(message.get("params"))
-    if expected is None:
-        wire.check_finite_groups(groups)
-    else:
-        wire.check_tensors(groups, expected)
+    wire.check_tensors(groups, expected)
     # Decoded arrays are read-only views of the payload; the team copies into its own tensors,
     # and torch warns on read-only arrays, so the caller gets writable copies.
     return {g: {n: np.array(a) for n, a in t.items()} for g, t in groups.items()}
 
 
-# ---------------------------------------------------------------------------------------------
-# status: server -> anyone, the reply on ps/status
+# --- status: server -> anyone, the reply on ps/status --------------------------------------------
 
 
 def status_reply(run: str, status: dict) -> bytes:
@@ -227,8 +207,7 @@ def finite_or_none(value: float) -> float | None:
     return value if isinstance(value, (int, float)) and np.isfinite(value) else None
 
 
-# ---------------------------------------------------------------------------------------------
-# stats: worker -> server, the publication on stats/<worker>
+# --- stats: worker -> server, the publication on stats/<worker> ----------------------------------
 
 
 def encode_stats(run: str, report: WorkerReport) -> bytes:

@@ -38,7 +38,7 @@ def test_presets_keep_table1_architecture_and_fit_two_cores(name):
     _, _, _, cc, x = TABLE1[name]
     cfg = config_from_preset(name).check()
     assert (cfg.model.comm_channels, cfg.model.size_x) == (cc, x)
-    assert cfg.train.workers <= 2 and cfg.train.lr in (1e-3, 2e-3)
+    assert cfg.train.workers <= 2 and cfg.train.lr in (1e-3, 2e-3, 4e-3)
     # Every value that departs from the paper is recorded beside it, and a measured result is there.
     row = preset_row(name)
     assert set(row["paper"]) <= {"gamma", "lr", "workers", "envs_per_worker", "t_max", "centralized_critic", "lr_schedule",
@@ -65,9 +65,9 @@ def test_presets_command_lists_every_preset_with_its_budget_and_departures():
     assert sorted(rows) == sorted(TABLE1)
     hr = rows["hidden-reward"]
     assert hr["env"] == "hidden-reward" and hr["comm_channels"] == 20 and hr["max_steps"] > 0
-    assert hr["differs_from_table1"]["lr"] == {"here": 1e-3, "paper": 1e-4}
+    assert hr["differs_from_table1"]["lr"] == {"here": 4e-3, "paper": 1e-4}
     text = run_a3c2("presets")
-    assert text.returncode == 0 and "lr 0.001 (paper 0.0001)" in text.stdout
+    assert text.returncode == 0 and "lr 0.004 (paper 0.0001)" in text.stdout
     assert "expected:" in text.stdout and "pursuit {'num_agents': 3}" in text.stdout
 
 

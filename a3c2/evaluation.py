@@ -3,6 +3,8 @@ eval`` prints and ``a3c2.api.evaluate`` returns them (README.md, "Commands")."""
 
 from __future__ import annotations
 
+from contextlib import closing
+
 import envs
 from a3c2.config import FAULTS, Config
 from a3c2.episode_stats import equal_share, summary
@@ -14,18 +16,18 @@ def evaluate(cfg: Config, team: Team, episodes: int, seed: int, greedy: bool, nu
     """Mean/std return and metrics over ``episodes`` episodes, as many from each env copy."""
     num_envs = min(num_envs, episodes)
     vec = envs.make_vec(cfg.env.name, num_envs, seed=seed, **cfg.env.kwargs)
-    collector = RolloutCollector(cfg, team, vec, seed, greedy=greedy)
     counts = {"messages_attempted": 0, "messages_lost": 0}
 
-    def rollout_episodes():
+    def rollout_episodes(collector: RolloutCollector):
         while True:
             ro = collector.collect(cfg.train.t_max)
             counts["messages_attempted"] += ro.messages_attempted
             counts["messages_lost"] += ro.messages_lost
             yield ro.episodes
 
-    finished = equal_share(rollout_episodes(), num_envs, episodes)
-    vec.close()
+    with closing(vec):  # also when a step raises
+        collector = RolloutCollector(cfg, team, vec, seed, greedy=greedy)
+        finished = equal_share(rollout_episodes(collector), num_envs, episodes)
     faults = {name: getattr(cfg.channel, name) for name in FAULTS}
     policy = "greedy" if greedy else "sampled"
     return summary(cfg.env.name, policy, finished, channel={**faults, **counts})

@@ -40,7 +40,11 @@ def test_ctrl_c_stops_server_and_workers_and_leaves_a_checkpoint(processes, tmp_
 
     def both_workers_trained():
         lines = metrics.read_text().splitlines() if metrics.exists() else []
-        return lines and json.loads(lines[-1]).get("updates", 0) >= 10 and "w1 joined" in train.stderr()
+        # Both joins, not the second: on a slow machine a worker whose first connect came before the
+        # server listened can still be backing off while the other has trained.
+        err = train.stderr()
+        joined = "w0 joined" in err and "w1 joined" in err
+        return lines and json.loads(lines[-1]).get("updates", 0) >= 10 and joined
 
     wait_for(both_workers_trained, TIMEOUT_S, "the workers to train")
     children = children_of(train.pid)

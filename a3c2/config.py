@@ -48,6 +48,9 @@ class ModelConfig:
     """train the critic on the global state V(state) instead of V(o) (beyond the paper)"""
     actor_gru: bool = False
     """a GRU layer in the actor, carried across steps of an episode (beyond the paper)"""
+    rc_weights: Literal["glorot", "zero"] = "glorot"
+    """the actor's first-layer weights on the received messages: glorot (the paper's), or zero, so
+    a team starts as its silent twin and heeds messages only as far as training finds them useful"""
 
 
 @dataclass
@@ -89,6 +92,10 @@ class TrainConfig:
     so the last updates settle the policy instead of moving it as much as the first"""
     entropy_beta: float = 0.01
     """entropy weight beta"""
+    comm_gradient: Literal["through", "stop"] = "through"
+    """through (the paper's): the receivers' policy loss trains the sender's communication network
+    through the message; stop: messages are heard but detached, so the communication network keeps
+    its initial weights (a diagnostic: what hearing costs without learning what to say)"""
     value_coef: float = 0.5
     """weight of the value loss"""
     max_grad_norm: float = 5.0

@@ -25,9 +25,11 @@ class LossParts:
         return {"loss/policy": float(self.policy), "loss/value": float(self.value), "loss/entropy": float(self.entropy)}
 
 
-def policy_logits(team: Team, channel: Channel, ro: Rollout) -> torch.Tensor:
+def policy_logits(team: Team, channel: Channel, ro: Rollout, comm_gradient: str = "through") -> torch.Tensor:
     """Logits [T, B, J, A] of every step, recomputed through the channel from stored draws."""
     sent = team.messages(ro.send_obs)
+    if comm_gradient == "stop":
+        sent = sent.detach()
     rc = channel.receive(sent, ro.delivered, ro.noise, ro.jumbled, ro.roles)
     obs = ro.obs[:-1]
     if ro.hidden0 is None:
@@ -48,7 +50,7 @@ def log_softmax(logits: torch.Tensor) -> torch.Tensor:
 
 
 def a3c2_loss(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig) -> LossParts:
-    logits = policy_logits(team, channel, ro)
+    logits = policy_logits(team, channel, ro, cfg.comm_gradient)
     values = team.values(ro.critic_in)  # [T+1, B, J]
     # An agent absent at T (a car not yet entered) has no meaningful V(o_T): its value is unused,
     # since its part has ended or it has no step in this rollout.

@@ -62,7 +62,7 @@ class GroupNets(nn.Module):
     """One parameter group's actor, critic and communication network (Table 1's sizes)."""
 
     def __init__(self, spec: GroupSpec, size_x: int, message: str = "tanh", actor_gru: bool = False,
-                 with_critic: bool = True):
+                 with_critic: bool = True, rc_weights: str = "glorot"):
         super().__init__()
         self.spec = spec
         self.message = message
@@ -74,6 +74,10 @@ class GroupNets(nn.Module):
             self.actor_head = glorot_mlp([h2, spec.num_actions])
         else:
             self.actor = glorot_mlp([spec.obs_dim + spec.rc_dim, h1, h2, spec.num_actions])
+        if rc_weights == "zero":
+            first = (self.actor_body if actor_gru else self.actor)._linears[0]
+            with torch.no_grad():
+                first.weight[:, spec.obs_dim:] = 0.0
         # A deployed agent acts without its critic (a training device only): it is never built.
         self.critic = glorot_mlp([spec.critic_dim, h1, h2, 1]) if with_critic else None
         self.comm = glorot_mlp([spec.obs_dim, hc, spec.message_dim]) if spec.message_dim > 0 else None

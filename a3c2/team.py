@@ -46,7 +46,8 @@ class Team(torch.nn.Module):
         self.specs = specs
         self.num_agents = num_agents
         self.groups = torch.nn.ModuleDict(
-            {s.name: GroupNets(s, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru) for s in specs})
+            {s.name: GroupNets(s, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru, rc_weights=cfg.model.rc_weights)
+             for s in specs})
         self.max_actions = max(s.num_actions for s in specs)
         self.message_dim = specs[0].message_dim
         self.gru_size = next(iter(self.groups.values())).gru_size

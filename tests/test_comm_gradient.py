@@ -153,3 +153,40 @@ def test_centralized_critic_reads_the_state():
 
     a3c2_loss(team, Channel(cfg.channel, 3, 2), ro, cfg.train).total.backward()
     assert team.groups["agent0"].critic[0].weight.grad.abs().sum() > 0
+
+
+def grads_of(team, cfg, ch, ro):
+    team.zero_grad()
+    a3c2_loss(team, ch, ro, cfg.train).total.backward()
+    return {name: (p.grad.clone() if p.grad is not None else torch.zeros_like(p)) for name, p in team.named_parameters()}
+
+
+def test_stopped_comm_gradient_leaves_the_comm_network_untrained_and_the_rest_as_it_was():
+    cfg = tiny_config()
+    team, ch = tiny_team(cfg)
+    ro = tiny_rollout(cfg)
+    through = grads_of(team, cfg, ch, ro)
+    cfg.train.comm_gradient = "stop"
+    stopped = grads_of(team, cfg, ch, ro)
+    for name, grad in stopped.items():
+        if ".comm." in name:
+            assert grad.abs().max().item() == 0.0, name
+            assert through[name].abs().max().item() > 0.0, name  # the paper's form does train it
+        else:  # the forward is the same, so the actor's and critic's gradients are too
+            torch.testing.assert_close(grad, through[name])
+
+
+def test_zero_rc_weights_start_as_the_silent_team_and_still_learns_to_listen():
+    cfg = tiny_config()
+    cfg.model.rc_weights = "zero"
+    team, ch = tiny_team(cfg)
+    nets = team.groups["agent0"]
+    obs = torch.randn(5, 2, dtype=torch.float64)
+    heard, silent = torch.randn(5, 4, dtype=torch.float64), torch.zeros(5, 4, dtype=torch.float64)
+    torch.testing.assert_close(nets.logits(obs, heard)[0], nets.logits(obs, silent)[0])
+    ro = tiny_rollout(cfg)
+    grads = grads_of(team, cfg, ch, ro)
+    first = grads["groups.agent0.actor.0.weight"]
+    assert first[:, 2:].abs().sum() > 0, "the zeroed message weights get a gradient"
+    assert all(grads[f"groups.agent{k}.comm.0.weight"].abs().max() == 0 for k in range(3)), \
+        "no message is heeded yet, so no gradient reaches a sender"

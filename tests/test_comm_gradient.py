@@ -161,19 +161,20 @@ def grads_of(team, cfg, ch, ro):
     return {name: (p.grad.clone() if p.grad is not None else torch.zeros_like(p)) for name, p in team.named_parameters()}
 
 
-def test_stopped_comm_gradient_leaves_the_comm_network_untrained_and_the_rest_as_it_was():
+@pytest.mark.parametrize("scale", [0.0, 0.25])
+def test_comm_gradient_scale_scales_only_what_reaches_the_sender(scale):
     cfg = tiny_config()
     team, ch = tiny_team(cfg)
     ro = tiny_rollout(cfg)
-    through = grads_of(team, cfg, ch, ro)
-    cfg.train.comm_gradient = "stop"
-    stopped = grads_of(team, cfg, ch, ro)
-    for name, grad in stopped.items():
+    exact = grads_of(team, cfg, ch, ro)
+    cfg.train.comm_gradient = scale
+    scaled = grads_of(team, cfg, ch, ro)
+    for name, grad in scaled.items():
         if ".comm." in name:
-            assert grad.abs().max().item() == 0.0, name
-            assert through[name].abs().max().item() > 0.0, name  # the paper's form does train it
+            assert exact[name].abs().max().item() > 0.0, name  # the paper's form does train it
+            torch.testing.assert_close(grad, scale * exact[name])
         else:  # the forward is the same, so the actor's and critic's gradients are too
-            torch.testing.assert_close(grad, through[name])
+            torch.testing.assert_close(grad, exact[name])
 
 
 def test_zero_rc_weights_start_as_the_silent_team_and_still_learns_to_listen():

@@ -92,10 +92,11 @@ class TrainConfig:
     so the last updates settle the policy instead of moving it as much as the first"""
     entropy_beta: float = 0.01
     """entropy weight beta"""
-    comm_gradient: float = 1.0
-    """scale of the gradient that the receivers' policy loss sends back through a message into its
-    sender's communication network: 1 is the exact gradient (the paper's), 0 stops it (messages
-    are heard, the communication network keeps its initial weights); the forward is the same"""
+    comm_gradient: Literal["through", "stop"] = "through"
+    """through (the paper's): the receivers' policy loss trains the sender's communication network
+    through the message; stop: messages are heard but detached, so the communication network keeps
+    its initial weights (a diagnostic: what hearing costs without learning what to say). A scale
+    between the two would do nothing: Adam normalises the communication network's gradient"""
     value_coef: float = 0.5
     """weight of the value loss"""
     max_grad_norm: float = 5.0
@@ -165,8 +166,6 @@ class Config:
                 raise ConfigError(f"{name} must be > 0, got {getattr(t, name)}")
         if t.max_time < 0 or t.max_grad_norm <= 0 or t.entropy_beta < 0:
             raise ConfigError("max_time and entropy_beta must be >= 0, max_grad_norm > 0")
-        if t.comm_gradient < 0:
-            raise ConfigError(f"--comm-gradient must be >= 0, got {t.comm_gradient}")
         return self
 
     def to_dict(self) -> dict:

@@ -25,11 +25,11 @@ class LossParts:
         return {"loss/policy": float(self.policy), "loss/value": float(self.value), "loss/entropy": float(self.entropy)}
 
 
-def policy_logits(team: Team, channel: Channel, ro: Rollout, comm_gradient: float = 1.0) -> torch.Tensor:
+def policy_logits(team: Team, channel: Channel, ro: Rollout, comm_gradient: str = "through") -> torch.Tensor:
     """Logits [T, B, J, A] of every step, recomputed through the channel from stored draws."""
     sent = team.messages(ro.send_obs)
-    if comm_gradient != 1.0:  # the same values forward; backward, the gradient times the scale
-        sent = sent * comm_gradient + sent.detach() * (1.0 - comm_gradient)
+    if comm_gradient == "stop":
+        sent = sent.detach()
     rc = channel.receive(sent, ro.delivered, ro.noise, ro.jumbled, ro.roles)
     obs = ro.obs[:-1]
     if ro.hidden0 is None:

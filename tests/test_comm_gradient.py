@@ -161,20 +161,19 @@ def grads_of(team, cfg, ch, ro):
     return {name: (p.grad.clone() if p.grad is not None else torch.zeros_like(p)) for name, p in team.named_parameters()}
 
 
-@pytest.mark.parametrize("scale", [0.0, 0.25])
-def test_comm_gradient_scale_scales_only_what_reaches_the_sender(scale):
+def test_stopped_comm_gradient_leaves_the_comm_network_untrained_and_the_rest_as_it_was():
     cfg = tiny_config()
     team, ch = tiny_team(cfg)
     ro = tiny_rollout(cfg)
-    exact = grads_of(team, cfg, ch, ro)
-    cfg.train.comm_gradient = scale
-    scaled = grads_of(team, cfg, ch, ro)
-    for name, grad in scaled.items():
+    through = grads_of(team, cfg, ch, ro)
+    cfg.train.comm_gradient = "stop"
+    stopped = grads_of(team, cfg, ch, ro)
+    for name, grad in stopped.items():
         if ".comm." in name:
-            assert exact[name].abs().max().item() > 0.0, name  # the paper's form does train it
-            torch.testing.assert_close(grad, scale * exact[name])
+            assert grad.abs().max().item() == 0.0, name
+            assert through[name].abs().max().item() > 0.0, name  # the paper's form does train it
         else:  # the forward is the same, so the actor's and critic's gradients are too
-            torch.testing.assert_close(grad, exact[name])
+            torch.testing.assert_close(grad, through[name])
 
 
 def test_zero_rc_weights_start_as_the_silent_team_and_still_learns_to_listen():

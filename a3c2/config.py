@@ -95,8 +95,8 @@ class TrainConfig:
     comm_gradient: Literal["through", "stop"] = "through"
     """through (the paper's): the receivers' policy loss trains the sender's communication network
     through the message; stop: messages are heard but detached, so the communication network keeps
-    its initial weights (a diagnostic: what hearing costs without learning what to say). A scale
-    between the two would do nothing: Adam normalises the communication network's gradient"""
+    its initial weights (a diagnostic: what hearing costs without learning what to say). No scale
+    in between: Adam normalises it away, leaving only the network's share of the gradient clip"""
     value_coef: float = 0.5
     """weight of the value loss"""
     max_grad_norm: float = 5.0

@@ -97,6 +97,10 @@ class TrainConfig:
     through the message; stop: messages are heard but detached, so the communication network keeps
     its initial weights (a diagnostic: what hearing costs without learning what to say). No scale
     in between: Adam normalises it away, leaving only the network's share of the gradient clip"""
+    comm_lr_scale: float = 1.0
+    """the communication networks' Adam learning rate as a multiple of lr (1: the paper's one
+    rate; 0 freezes them, as comm_gradient stop does); below 1 the senders' codes drift slower
+    than the actors that read them learn. Unlike a gradient scale, Adam does not undo this"""
     value_coef: float = 0.5
     """weight of the value loss"""
     max_grad_norm: float = 5.0
@@ -164,6 +168,8 @@ class Config:
         for name in ("lr", "t_max", "workers", "envs_per_worker", "max_steps"):
             if getattr(t, name) <= 0:
                 raise ConfigError(f"{name} must be > 0, got {getattr(t, name)}")
+        if t.comm_lr_scale < 0:
+            raise ConfigError(f"--comm-lr-scale must be >= 0, got {t.comm_lr_scale}")
         if t.max_time < 0 or t.max_grad_norm <= 0 or t.entropy_beta < 0:
             raise ConfigError("max_time and entropy_beta must be >= 0, max_grad_norm > 0")
         return self

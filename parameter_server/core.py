@@ -29,7 +29,7 @@ class ParameterServerCore:
         self.team = build_team(cfg, shape, cfg.train.seed if seed is None else seed)
         # fused: one kernel for the whole step, 90 us against 376 us for the CPU default's loop
         # over tensors (hidden-reward preset); with small rollouts Adam is much of a server's work.
-        self.optimizer = torch.optim.Adam(self.team.parameters(), lr=cfg.train.lr, fused=True)
+        self.optimizer = torch.optim.Adam(self._param_groups(), lr=cfg.train.lr, fused=True)
         self._params = {g: dict(nets.named_parameters()) for g, nets in self.team.groups.items()}
         self.expected = self.team.shapes()
         self.version = 0
@@ -40,6 +40,17 @@ class ParameterServerCore:
         self.last_push: dict[str, int] = {}
         self._lock = threading.Lock()
         self._snapshot: Snapshot | None = None
+
+    def _param_groups(self) -> list[dict]:
+        """Adam's groups: actors and critics at lr, then the communication networks at lr x comm_lr_scale.
+        Each group keeps its factor so the lr schedule scales both alike."""
+        comm = [p for nets in self.team.groups.values() if nets.comm is not None for p in nets.comm.parameters()]
+        rest = [p for p in self.team.parameters() if all(p is not q for q in comm)]
+        scale = self.cfg.train.comm_lr_scale
+        groups = [{"params": rest, "lr_scale": 1.0}]
+        if comm:
+            groups.append({"params": comm, "lr": self.cfg.train.lr * scale, "lr_scale": scale})
+        return groups
 
     def snapshot(self) -> Snapshot:
         """The current parameters; one copy per version, shared by every reader of that version."""
@@ -74,7 +85,7 @@ class ParameterServerCore:
         lr = train.lr * max(0.0, 1.0 - env_steps / train.max_steps)
         with self._lock:
             for group in self.optimizer.param_groups:
-                group["lr"] = lr
+                group["lr"] = lr * group["lr_scale"]
 
     def _validate(self, push: GradientPush) -> int:
         if push.push_id <= self.last_push.get(push.worker, 0):

@@ -125,3 +125,26 @@ def test_constant_schedule_ignores_progress():
     core.follow_progress(900)
     assert core.counters()["lr"] == 1e-3
     assert first_step_sizes(core) == pytest.approx((1e-3, 1e-3), abs=1e-7)
+
+
+@pytest.mark.parametrize("schedule, progress, left", [("constant", 0, 1.0), ("linear", 500, 0.5)])
+def test_comm_lr_scale_shrinks_only_the_communication_networks_step(schedule, progress, left):
+    cfg = config_from_preset("hidden-reward", {"model.size_x": 1, "model.comm_channels": 2, "train.lr": 1e-3,
+                                               "train.max_steps": 1000, "train.lr_schedule": schedule,
+                                               "train.comm_lr_scale": 0.1}).check()
+    core = ParameterServerCore(cfg, EnvShape.probe(cfg))
+    core.follow_progress(progress)
+    before = core.snapshot().params
+    after = core.push(GradientPush("w", 1, 0, zero_grads(core))).params
+    for g, t in before.items():
+        for n, a in t.items():
+            # Adam's first step is lr * sign(g): a tenth of it on the comm network's weights.
+            want = 1e-4 if n.startswith("comm.") else 1e-3
+            np.testing.assert_allclose(a - after[g][n], want * left, rtol=1e-3)
+    assert core.counters()["lr"] == pytest.approx(1e-3 * left)
+
+
+def test_negative_comm_lr_scale_is_a_user_error():
+    from a3c2.config import ConfigError
+    with pytest.raises(ConfigError, match="--comm-lr-scale must be >= 0"):
+        config_from_preset("hidden-reward", {"train.comm_lr_scale": -0.5}).check()

@@ -45,7 +45,8 @@ class ParameterServerCore:
         """Adam's groups: actors and critics at lr, then the communication networks at lr x comm_lr_scale.
         Each group keeps its factor so the lr schedule scales both alike."""
         comm = [p for nets in self.team.groups.values() if nets.comm is not None for p in nets.comm.parameters()]
-        rest = [p for p in self.team.parameters() if all(p is not q for q in comm)]
+        in_comm = {id(p) for p in comm}
+        rest = [p for p in self.team.parameters() if id(p) not in in_comm]
         scale = self.cfg.train.comm_lr_scale
         groups = [{"params": rest, "lr_scale": 1.0}]
         if comm:

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from a3c2.config import config_from_preset
+from a3c2.config import ConfigError, config_from_preset
 from a3c2.service import GradientPush
 from a3c2.team_builder import EnvShape
 from parameter_server.core import ParameterServerCore
@@ -145,6 +145,5 @@ def test_comm_lr_scale_shrinks_only_the_communication_networks_step(schedule, pr
 
 
 def test_negative_comm_lr_scale_is_a_user_error():
-    from a3c2.config import ConfigError
     with pytest.raises(ConfigError, match="--comm-lr-scale must be >= 0"):
         config_from_preset("hidden-reward", {"train.comm_lr_scale": -0.5}).check()

@@ -43,15 +43,16 @@ class ParameterServerCore:
 
     def _param_groups(self) -> list[dict]:
         """Adam's groups: actors and critics at lr, then the communication networks at lr x comm_lr_scale.
-        Each group keeps its factor so the lr schedule scales both alike."""
+        Each group keeps its factor so the lr schedule scales both alike. At a scale of 1 there is
+        one group: a second one at the same rate would cost the fused step a quarter more per push."""
+        scale = self.cfg.train.comm_lr_scale
         comm = [p for nets in self.team.groups.values() if nets.comm is not None for p in nets.comm.parameters()]
+        if scale == 1.0 or not comm:
+            return [{"params": list(self.team.parameters()), "lr_scale": 1.0}]
         in_comm = {id(p) for p in comm}
         rest = [p for p in self.team.parameters() if id(p) not in in_comm]
-        scale = self.cfg.train.comm_lr_scale
-        groups = [{"params": rest, "lr_scale": 1.0}]
-        if comm:
-            groups.append({"params": comm, "lr": self.cfg.train.lr * scale, "lr_scale": scale})
-        return groups
+        return [{"params": rest, "lr_scale": 1.0},
+                {"params": comm, "lr": self.cfg.train.lr * scale, "lr_scale": scale}]
 
     def snapshot(self) -> Snapshot:
         """The current parameters; one copy per version, shared by every reader of that version."""

@@ -15,26 +15,34 @@ from envs.oracle_poc import RIGHT, STAY, UP, step_toward, torus_offset
 
 
 class HiddenRewardSearchTeam:
-    """A line of agents sweeps the torus; whoever stands on the cell stays there and is heard one
-    step later by the others, who walk to it the short way round.
+    """A compact formation sweeps the torus behind agent 0; whoever stands on the cell stays
+    there and is heard one step later by the others, who walk to it the short way round.
 
     Agent 0 leads along one Hamiltonian cycle: in row y it moves right until x = size - 1 - y
     (mod size), then up into row y + 1, which it enters one column left of where row y ended, so
     the rows make one loop of size^2 cells. The move depends on the position alone, so the
-    others can predict the leader: agent j walks (x first) to the cell j rows above where the
-    leader will be after this step (from its position heard at t - 1, two moves on). The line
-    is loose: everyone moves at one speed, so a follower still off in x when the leader moves
-    on trails it in its own row. The team still sweeps several rows at once, and since the find
-    pays for a fixed number of steps from the first one on, it also keeps everyone close to the
-    cell when it is found. Agent indices break the symmetry, as per-agent networks
-    (``--sharing agent``) could; at an episode's first step nobody has been heard yet and
-    everyone follows the cycle.
+    others can predict the leader from its position heard at t - 1. Agent j's slot is
+    (j + 1) // 2 rows above the leader (for four agents: one row of the leader, two agents
+    stacked on the next, one on the row after), and it intercepts it: of the leader's coming
+    positions it heads, x first, for the first slot it can reach by the time the leader gets
+    there. Once there it moves with the leader.
+
+    The find pays from its first step on for a fixed number of steps, and the others hear of it
+    one step late, so what counts is how close they are when it happens: a three-row formation
+    with a stacked pair keeps everyone within two cells of the finder and still sweeps three rows
+    at once. Agent indices break the symmetry, as per-agent networks (``--sharing agent``) could;
+    at an episode's first step nobody has been heard yet and everyone follows the cycle.
     """
 
-    def __init__(self, core):
+    def __init__(self, core, rows=None):
+        """``rows[j]``: how many rows above the leader agent j's slot is (the formation)."""
         self.size = core.size
         self.heard = np.zeros((core.num_envs, core.num_agents, 3), np.float32)  # teammates' obs at t - 1
-        self.offsets = np.stack([np.zeros(core.num_agents, np.int64), np.arange(core.num_agents)], axis=1)
+        rows = (np.arange(core.num_agents) + 1) // 2 if rows is None else np.asarray(rows, np.int64)
+        self.offsets = np.stack([np.zeros(core.num_agents, np.int64), rows], axis=1)
+        # Any slot is reachable within the torus's diameter, and the leader's slots repeat after
+        # one loop, so this many of its coming positions always hold one to intercept.
+        self.horizon = core.size * core.size + 2 * (core.size // 2)
 
     def __call__(self, core) -> np.ndarray:
         obs = core.observe()
@@ -50,14 +58,29 @@ class HiddenRewardSearchTeam:
     def _swept(self, pos: np.ndarray) -> np.ndarray:
         return (pos + MOVES[self.sweep_move(pos)]) % self.size
 
+    def intercept_slots(self, pos: np.ndarray, leader_heard: np.ndarray) -> np.ndarray:
+        """[B, J, 2]: for each agent at pos [B, J, 2], the first of its slots beside the leader's
+        coming positions (k = 1, 2, ... moves after this step's) it can reach in k moves."""
+        leader = self._swept(leader_heard)  # where it stands now: it moved at t - 1
+        target = np.zeros_like(pos)
+        pending = np.ones(pos.shape[:2], bool)
+        for k in range(1, self.horizon + 1):
+            leader = self._swept(leader)
+            slot = (leader[:, None, :] + self.offsets[None]) % self.size
+            reach = pending & (np.abs(torus_offset(pos, slot, self.size)).sum(-1) <= k)
+            target[reach] = slot[reach]
+            pending &= ~reach
+            if not pending.any():
+                break
+        return target
+
     def _act(self, obs: np.ndarray, heard: np.ndarray) -> np.ndarray:
         pos = obs[..., 1:].astype(np.int64)  # [B, J, 2]
         b = np.arange(len(obs))
         told = heard[..., 0] > 0  # [B, J]: who said "I am on the cell" at t - 1
         goal = heard[b, told.argmax(axis=1), 1:].astype(np.int64)  # [B, 2]
         walk = step_toward(torus_offset(pos, goal[:, None, :], self.size))
-        leader_next = self._swept(self._swept(heard[:, 0, 1:].astype(np.int64)))  # after this step
-        slot = (leader_next[:, None, :] + self.offsets[None]) % self.size
+        slot = self.intercept_slots(pos, heard[:, 0, 1:].astype(np.int64))
         follow = step_toward(torus_offset(pos, slot, self.size))
         heard_anything = heard.any(axis=(1, 2))[:, None]
         search = np.where((np.arange(obs.shape[1]) == 0)[None] | ~heard_anything, self.sweep_move(pos), follow)

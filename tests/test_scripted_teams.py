@@ -4,6 +4,8 @@ between the random policy and the privileged oracle."""
 from __future__ import annotations
 
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 from click.testing import CliRunner
@@ -14,6 +16,9 @@ from envs.hidden_reward import HiddenRewardCore
 from envs.mpe_native_spread import SpreadCore
 from envs.oracle_poc import DOWN, LEFT, RIGHT, STAY
 from envs.scripted_teams import HiddenRewardSearchTeam, SpreadFixedPairingTeam
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import hidden_reward_formations as hrf  # noqa: E402  (benchmarks/ is no package)
 
 
 def hidden_reward_copy(goal, positions) -> HiddenRewardCore:
@@ -33,21 +38,28 @@ def test_the_sweep_visits_all_25_cells_in_25_steps_from_any_start():
         assert len(seen) == 25 and tuple(core.pos[0, 0]) == start
 
 
-def test_the_others_follow_the_leader_in_rows_above_it_and_sweep_more_cells():
+def test_the_others_intercept_the_leader_and_sweep_three_rows_in_formation():
     core = hidden_reward_copy((9, 9), [(0, 0), (3, 3), (1, 4), (4, 1)])
     team = HiddenRewardSearchTeam(core)
-    for _ in range(6):
+    core.step(team(core))  # step 0: nothing heard yet, everyone moves right along the cycle
+    # Step 1: agent 2 at (2, 4) cannot reach its slot (one row above the leader) beside the
+    # leader's next three positions (2, 0), (3, 0), (4, 0) in 1, 2 or 3 moves (distances 2, 3,
+    # 4), but reaches it beside the fourth, (4, 1) after the turn up: slot (4, 2), 2 right and
+    # 2 down the short way. x first: right.
+    acts = team(core)
+    assert acts[0, 2] == RIGHT
+    core.step(acts)
+    for _ in range(3):
         core.step(team(core))
-    # Agents 1 and 2 reached their rows above the leader; agent 3, off in x when the leader
-    # moved on, trails it in the leader's own row (one speed for all).
-    leader = core.pos[0, 0]
-    assert [tuple(p) for p in core.pos[0]] == [tuple((leader + d) % 5) for d in [(0, 0), (0, 1), (0, 2), (0, 0)]]
-    covered, alone = set(), set()
-    for _ in range(7):
-        covered |= {tuple(p) for p in core.pos[0]}
-        alone.add(tuple(core.pos[0, 0]))
+    formation = [(0, 0), (0, 1), (0, 1), (0, 2)]  # agents 1 and 2 stacked on the middle row
+    rows_band = set()
+    for t in range(9):  # held through the leader's turn up at (3, 1), after 4 more steps
+        leader = core.pos[0, 0]
+        assert [tuple((p - leader) % 5) for p in core.pos[0]] == formation, t
+        if t < 5:
+            rows_band |= {tuple(p) for p in core.pos[0]}
         core.step(team(core))
-    assert len(alone) == 7 and len(covered) >= 2 * len(alone)
+    assert len(rows_band) == 15  # three rows of five cells in five steps
 
 
 def test_the_finder_stays_and_the_others_walk_to_it_one_step_after_hearing():
@@ -120,3 +132,28 @@ def test_spread_fixed_pairing_lies_between_random_and_the_oracle():
     assert scripted["env/final_min_dist_sum"] < 0.4 < rand["env/final_min_dist_sum"]
     # A fixed pairing is the least-travel one in about 1 of the 3! layouts; the oracle's mostly is.
     assert scripted["env/assignment_optimal"] < 0.35 < 0.6 < oracle["env/assignment_optimal"]
+
+
+def test_a_stacked_pair_that_finds_scores_108_since_the_others_move_on_once_before_hearing():
+    # The formation in place: agent 0 at (0, 0), the pair at (0, 1), agent 3 at (0, 2); the
+    # cell at (1, 1), where the pair's first move right (nothing heard yet) lands it.
+    core = hidden_reward_copy((1, 1), [(0, 0), (0, 1), (0, 1), (0, 2)])
+    team, rewards, done = HiddenRewardSearchTeam(core), [], False
+    while not done:
+        step = core.step(team(core))
+        rewards.append(int(step.rewards.sum()))
+        done = bool(step.done[0])
+    # Step 0: the pair lands (2 x 2). Step 1: the pair stays, the others have not heard and
+    # sweep on, to (2, 0) and (2, 2). Step 2: they hear and walk back, x first, to (1, 0) and
+    # (1, 2). Step 3: both step in; the gather phase pays until step 8 (found at 0, limit 7.5).
+    assert rewards == [4, 4, 4] + [16] * 6
+    assert sum(rewards) == 108
+
+
+def test_the_formations_benchmark_splits_every_found_episode_by_distance_at_the_find():
+    for formed in (False, True):
+        out = hrf.play((0, 1, 1, 2), episodes=300, seed=1, formed=formed)
+        parts = out["by_distance_at_find"].values()
+        assert abs(sum(p["share"] for p in parts) - out["found"]) < 1e-9
+        # An episode without a find pays nothing, so the mean return is the shares' weighted sum.
+        assert abs(sum(p["share"] * p["return"] for p in parts) - out["return_mean"]) < 1e-6

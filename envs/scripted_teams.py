@@ -22,8 +22,8 @@ class HiddenRewardSearchTeam:
     (mod size), then up into row y + 1, which it enters one column left of where row y ended, so
     the rows make one loop of size^2 cells. The move depends on the position alone, so the
     others can predict the leader from its position heard at t - 1. Agent j's slot is
-    (j + 1) // 2 rows above the leader (for four agents: one row of the leader, two agents
-    stacked on the next, one on the row after), and it intercepts it: of the leader's coming
+    (j + 1) // 2 rows above the leader (for four agents: the leader alone on its row, two
+    agents stacked on the next, one on the row after), and it intercepts it: of the leader's coming
     positions it heads, x first, for the first slot it can reach by the time the leader gets
     there. Once there it moves with the leader.
 

@@ -27,6 +27,16 @@ def check_reward(reward: str) -> None:
         raise ValueError(f"mpe-spread: reward must be one of {', '.join(REWARDS)}, got {reward!r}")
 
 
+def check_observe_agents(observe_agents) -> bool:
+    """``observe_agents=False`` is the paper's Cooperative Navigation (its Fig. 9d: the agents
+    "know the beacons' coordinates, but not each others' positions"): each observation drops the
+    other agents' relative positions, which mpe2's partial observability cannot (it needs at
+    least one neighbour). Then only messages tell an agent where its teammates are."""
+    if not isinstance(observe_agents, bool):
+        raise ValueError(f"mpe-spread: observe_agents is true or false, got {observe_agents!r}")
+    return observe_agents
+
+
 def least_travel(distances: np.ndarray) -> np.ndarray | None:
     """[B, N]: each agent's landmark in the pairing with the least summed distance, from
     distances [B, agents, landmarks]; None above ASSIGNMENT_MAX_N agents."""
@@ -59,7 +69,7 @@ class SpreadCore(MPECore):
                  continuous_actions: bool = False, builtin_comm: bool = False, render_mode=None,
                  dynamic_rescaling: bool = True, benchmark_data: bool = False, curriculum: bool = False,
                  terminate_on_success: bool = False, num_agent_neighbors=None, num_landmark_neighbors=None,
-                 radius=None, knn_mode: str = "compact", reward: str = "mpe2"):
+                 radius=None, knn_mode: str = "compact", reward: str = "mpe2", observe_agents: bool = True):
         check_reward(reward)
         self.reward = reward
         refuse_unported(self.name, continuous_actions, render_mode, curriculum, num_agent_neighbors,
@@ -72,8 +82,10 @@ class SpreadCore(MPECore):
         self.N = N
         self.local_ratio = local_ratio
         self.builtin_comm = bool(builtin_comm)
+        self.observe_agents = check_observe_agents(observe_agents)
         self.num_agents = N
-        obs_dim = 4 + 2 * N + 2 * (N - 1) + (DIM_C * (N - 1) if self.builtin_comm else 0)
+        seen = 2 * (N - 1) if self.observe_agents else 0
+        obs_dim = 4 + 2 * N + seen + (DIM_C * (N - 1) if self.builtin_comm else 0)
         self.obs_dims = (obs_dim,) * N
         self.world_obs_dims = self.obs_dims
         self.num_actions = (NUM_MOVES,) * N
@@ -139,8 +151,9 @@ class SpreadCore(MPECore):
         obs[:, 0:2] = self.vel[:n]
         obs[:, 2:4] = agents
         obs[:, 4: 4 + 2 * n] = (landmarks[None, :] - agents[:, None]).reshape(n, 2 * n, b)
-        others = agents[self._others] - agents[:, None]  # [N, N-1, 2, B], world order
-        obs[:, 4 + 2 * n: 4 + 2 * n + 2 * (n - 1)] = others.reshape(n, 2 * (n - 1), b)
+        if self.observe_agents:
+            others = agents[self._others] - agents[:, None]  # [N, N-1, 2, B], world order
+            obs[:, 4 + 2 * n: 4 + 2 * n + 2 * (n - 1)] = others.reshape(n, 2 * (n - 1), b)
         # builtin_comm: the other agents' comm states, always 0 (spread's agents are silent)
         return obs
 

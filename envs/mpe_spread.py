@@ -6,17 +6,18 @@ Spaces, rewards and Table 2's metrics: docs/ENVIRONMENTS.md, "mpe-spread".
 from __future__ import annotations
 
 import numpy as np
+from gymnasium import spaces
 # The scenario's own module: its path has no version suffix, which mpe2 bumps (v3 -> v4 in 1.2.0).
 from mpe2.simple_spread.simple_spread import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter
-from envs.mpe_native_spread import CAPTURE_RADIUS, check_reward, least_travel, spread_metrics
+from envs.mpe_native_spread import CAPTURE_RADIUS, check_observe_agents, check_reward, least_travel, spread_metrics
 
 
 class SpreadEnv(MPEAdapter):
     def __init__(self, N: int = 3, local_ratio: float = 0.5, max_cycles: int = 25,
                  continuous_actions: bool = False, builtin_comm: bool = False, reward: str = "mpe2",
-                 **scenario_kwargs):
+                 observe_agents: bool = True, **scenario_kwargs):
         if continuous_actions:
             raise ValueError("mpe-spread: only discrete actions are supported (continuous_actions=False)")
         check_reward(reward)
@@ -29,8 +30,21 @@ class SpreadEnv(MPEAdapter):
         super().__init__(raw, name="mpe-spread", roles=("agent",) * N,
                          shared_reward=local_ratio == 0 or reward == "team_sum",
                          builtin_comm=builtin_comm, comm_entries={a: comm for a in raw.possible_agents})
+        # observe_agents=False (the paper's reading) cuts the other agents' positions out of the
+        # middle of mpe2's observation: [vel 2, pos 2, landmarks 2N, others 2K, comm].
+        self._unseen = None if check_observe_agents(observe_agents) else slice(4 + 2 * N, 4 + 2 * N + 2 * neighbours)
+        if self._unseen is not None:
+            self._obs_len = {a: n - 2 * neighbours for a, n in self._obs_len.items()}
+            self.observation_spaces = {a: spaces.Box(-np.inf, np.inf, (self._obs_len[a],), np.float32)
+                                       for a in self.possible_agents}
         sizes = np.array([a.size for a in raw.world.agents])
         self._contact = sizes[:, None] + sizes[None, :]
+
+    def _observe(self, agent: str) -> np.ndarray:
+        if self._unseen is None:
+            return super()._observe(agent)
+        obs = self.raw.observe(agent)
+        return np.concatenate([obs[: self._unseen.start], obs[self._unseen.stop:]])[: self._obs_len[agent]]
 
     def _start_episode(self) -> None:
         self._steps = 0

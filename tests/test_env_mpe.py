@@ -154,6 +154,28 @@ def test_default_observation_is_exactly_the_non_comm_entries(name):
             obs, *_ = env.step({a: int(rng.integers(env.action_space(a).n)) for a in env.agents})
 
 
+@pytest.mark.parametrize("builtin_comm", [False, True])
+def test_spread_without_observing_agents_sees_itself_and_the_landmarks_only(builtin_comm):
+    # The paper's Cooperative Navigation (Fig. 9d): no teammate positions; moving a teammate
+    # changes nothing an agent observes, and the critic's state still holds every position.
+    env = envs.make("mpe-spread", backend="mpe2", observe_agents=False, builtin_comm=builtin_comm)
+    assert env.observation_space("agent_0").shape == (10 + 4 * builtin_comm,)
+    obs, _ = env.reset(seed=2)
+    w = env.world
+    me = w.agents[0]
+    head = np.concatenate([me.state.p_vel, me.state.p_pos] + [rel(lm, me) for lm in w.landmarks])
+    np.testing.assert_array_equal(obs["agent_0"][:10], head.astype(np.float32))
+    if builtin_comm:
+        np.testing.assert_array_equal(obs["agent_0"][10:], np.zeros(4, np.float32))
+    w.agents[1].state.p_pos = w.agents[1].state.p_pos + np.array([0.5, -0.25])
+    np.testing.assert_array_equal(env._observe("agent_0"), obs["agent_0"])
+    assert not np.array_equal(env._observe("agent_1"), obs["agent_1"])
+    state = env.state()
+    np.testing.assert_array_equal(state[10 + 4 * builtin_comm:][2:4], w.agents[1].state.p_pos.astype(np.float32))
+    with pytest.raises(ValueError, match="observe_agents is true or false"):
+        envs.make("mpe-spread", observe_agents="no")
+
+
 @pytest.mark.parametrize("name", ["mpe-spread", "mpe-speaker-listener", "mpe-reference"])
 def test_builtin_comm_keeps_mpe2_observations_and_state(name):
     env = envs.make(name, backend="mpe2", builtin_comm=True)

@@ -40,6 +40,8 @@ SHORT = [
     ("mpe-reference", {"local_ratio": 0.0, "max_cycles": 7}, 300),
     ("mpe-spread", {"reward": "team_sum"}, 500),
     ("mpe-spread", {"reward": "team_sum", "N": 4, "builtin_comm": True}, 300),
+    ("mpe-spread", {"reward": "team_sum", "observe_agents": False}, 500),
+    ("mpe-spread", {"N": 4, "builtin_comm": True, "observe_agents": False}, 300),
 ]
 
 

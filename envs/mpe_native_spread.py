@@ -27,6 +27,17 @@ def check_reward(reward: str) -> None:
         raise ValueError(f"mpe-spread: reward must be one of {', '.join(REWARDS)}, got {reward!r}")
 
 
+def check_collision_penalty(collision_penalty, reward: str) -> float:
+    """``collision_penalty``: what each touching pair costs the team reward per step, in units of
+    the original MPE's (-1 to each of the two agents, 1.0). Only team_sum takes another value:
+    mpe2's own reward computes its collisions inside mpe2."""
+    if isinstance(collision_penalty, bool) or not isinstance(collision_penalty, (int, float)) or collision_penalty < 0:
+        raise ValueError(f"mpe-spread: collision_penalty is a number >= 0, got {collision_penalty!r}")
+    if collision_penalty != 1.0 and reward != "team_sum":
+        raise ValueError(f"mpe-spread: collision_penalty applies to reward='team_sum', not {reward!r}")
+    return float(collision_penalty)
+
+
 def check_observe_agents(observe_agents) -> bool:
     """``observe_agents=False`` is the paper's Cooperative Navigation (its Fig. 9d: the agents
     "know the beacons' coordinates, but not each others' positions"): each observation drops the
@@ -69,9 +80,11 @@ class SpreadCore(MPECore):
                  continuous_actions: bool = False, builtin_comm: bool = False, render_mode=None,
                  dynamic_rescaling: bool = True, benchmark_data: bool = False, curriculum: bool = False,
                  terminate_on_success: bool = False, num_agent_neighbors=None, num_landmark_neighbors=None,
-                 radius=None, knn_mode: str = "compact", reward: str = "mpe2", observe_agents: bool = True):
+                 radius=None, knn_mode: str = "compact", reward: str = "mpe2", observe_agents: bool = True,
+                 collision_penalty: float = 1.0):
         check_reward(reward)
         self.reward = reward
+        self.collision_penalty = check_collision_penalty(collision_penalty, reward)
         refuse_unported(self.name, continuous_actions, render_mode, curriculum, num_agent_neighbors,
                         num_landmark_neighbors, radius, knn_mode)
         if not 0.0 <= local_ratio <= 1.0:
@@ -134,7 +147,7 @@ class SpreadCore(MPECore):
         local = 0.0 - touching.sum(axis=1)  # reward: -1.0 per other agent in contact
         if self.reward == "team_sum":  # the original MPE's, as envs/mpe_spread.py computes it
             pairs = touching.sum(axis=(0, 1)) // 2
-            rewards = np.broadcast_to(self.N * team - 2.0 * pairs, local.shape).copy()
+            rewards = np.broadcast_to(self.N * team - 2.0 * self.collision_penalty * pairs, local.shape).copy()
         else:
             rewards = team * (1 - self.local_ratio) + local * self.local_ratio
         # The adapter's metric sums each copy's row (numpy's pairwise sum from 8 landmarks on).

@@ -11,17 +11,19 @@ from gymnasium import spaces
 from mpe2.simple_spread.simple_spread import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter
-from envs.mpe_native_spread import CAPTURE_RADIUS, check_observe_agents, check_reward, least_travel, spread_metrics
+from envs.mpe_native_spread import (CAPTURE_RADIUS, check_collision_penalty, check_observe_agents, check_reward,
+                                   least_travel, spread_metrics)
 
 
 class SpreadEnv(MPEAdapter):
     def __init__(self, N: int = 3, local_ratio: float = 0.5, max_cycles: int = 25,
                  continuous_actions: bool = False, builtin_comm: bool = False, reward: str = "mpe2",
-                 observe_agents: bool = True, **scenario_kwargs):
+                 observe_agents: bool = True, collision_penalty: float = 1.0, **scenario_kwargs):
         if continuous_actions:
             raise ValueError("mpe-spread: only discrete actions are supported (continuous_actions=False)")
         check_reward(reward)
         self.reward = reward
+        self.collision_penalty = check_collision_penalty(collision_penalty, reward)
         raw = mpe2_raw_env(N=N, local_ratio=local_ratio, max_cycles=max_cycles,
                                        continuous_actions=False, **scenario_kwargs)
         # Under partial observability mpe2 keeps one comm slot per observed neighbour.
@@ -67,7 +69,7 @@ class SpreadEnv(MPEAdapter):
         # The original MPE's: agent i earns -(distance sum) - (agents touching i); every agent
         # gets the team's sum, N * -(distance sum) - 2 * (touching pairs).
         min_dist_sum, pairs = self._last
-        team = len(self.possible_agents) * (0.0 - min_dist_sum) - 2.0 * pairs
+        team = len(self.possible_agents) * (0.0 - min_dist_sum) - 2.0 * self.collision_penalty * pairs
         return {a: team for a in acted}
 
     def _agent_landmark(self) -> np.ndarray:

@@ -9,6 +9,8 @@ same episode records and metrics, the same state(), the same Generator state aft
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -42,6 +44,7 @@ SHORT = [
     ("mpe-spread", {"reward": "team_sum", "N": 4, "builtin_comm": True}, 300),
     ("mpe-spread", {"reward": "team_sum", "observe_agents": False}, 500),
     ("mpe-spread", {"N": 4, "builtin_comm": True, "observe_agents": False}, 300),
+    ("mpe-spread", {"reward": "team_sum", "observe_agents": False, "collision_penalty": 5.0}, 300),
 ]
 
 
@@ -234,8 +237,9 @@ def test_native_single_env_extras_match_the_adapters():
     assert not step.obs[:, 0, 3:].any()  # the speaker's 3 entries, zero-padded
 
 
-def test_team_sum_reward_on_a_hand_built_state():
-    env = envs.make("mpe-spread", backend="mpe2", reward="team_sum")
+@pytest.mark.parametrize("penalty", [1.0, 5.0, 0.0])
+def test_team_sum_reward_on_a_hand_built_state(penalty):
+    env = envs.make("mpe-spread", backend="mpe2", reward="team_sum", collision_penalty=penalty)
     env.reset(seed=0)
     agents, landmarks = env.world.agents, env.world.landmarks
     for a, xy in zip(agents, [(0.0, 0.0), (0.2, 0.0), (0.9, 0.9)]):
@@ -246,10 +250,23 @@ def test_team_sum_reward_on_a_hand_built_state():
     pos = np.array([a.state.p_pos for a in agents])
     dist_sum = sum(min(np.linalg.norm(pos - lm.state.p_pos, axis=1)) for lm in landmarks)
     assert np.linalg.norm(pos[0] - pos[1]) < 0.3 and np.linalg.norm(pos[0] - pos[2]) > 0.3
-    assert list(rewards.values()) == [pytest.approx(3 * -dist_sum - 2.0, abs=1e-12)] * 3
+    # one touching pair: -1 to each of its two agents, times the penalty, in every agent's sum
+    assert list(rewards.values()) == [pytest.approx(3 * -dist_sum - 2.0 * penalty, abs=1e-12)] * 3
 
 
 def test_unknown_reward_is_refused_by_both_backends():
     for backend in (None, "mpe2"):
         with pytest.raises(ValueError, match="reward must be one of mpe2, team_sum"):
             envs.make("mpe-spread", backend=backend, reward="sum")
+
+
+@pytest.mark.parametrize("kw,match", [
+    ({"reward": "mpe2", "collision_penalty": 2.0}, "collision_penalty applies to reward='team_sum', not 'mpe2'"),
+    ({"reward": "team_sum", "collision_penalty": -1.0}, "collision_penalty is a number >= 0, got -1.0"),
+    ({"reward": "team_sum", "collision_penalty": "5"}, "collision_penalty is a number >= 0, got '5'"),
+    ({"reward": "team_sum", "collision_penalty": True}, "collision_penalty is a number >= 0, got True"),
+])
+def test_bad_collision_penalty_is_refused_by_both_backends(kw, match):
+    for backend in (None, "mpe2"):
+        with pytest.raises(ValueError, match=re.escape(match)):
+            envs.make("mpe-spread", backend=backend, **kw)

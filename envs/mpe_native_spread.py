@@ -48,6 +48,29 @@ def check_observe_agents(observe_agents) -> bool:
     return observe_agents
 
 
+def check_agent_radius(agent_radius, observe_agents: bool) -> float | None:
+    """``agent_radius=r``: local sensing. An agent sees a teammate's relative position only while
+    the teammate is closer than r; the slot reads (0, 0) otherwise and the slots keep the world
+    order (mpe2's ``knn_mode="masked"``). mpe2's own ``radius`` hides far landmarks as well, which
+    would change the task; this hides teammates only, so the messages carry where the far ones are."""
+    if agent_radius is None:
+        return None
+    if isinstance(agent_radius, bool) or not isinstance(agent_radius, (int, float)) or not agent_radius > 0:
+        raise ValueError(f"mpe-spread: agent_radius is a distance > 0, got {agent_radius!r}")
+    if not observe_agents:
+        raise ValueError("mpe-spread: agent_radius needs observe_agents=true: without it no teammate is seen")
+    return float(agent_radius)
+
+
+def seen_within(offsets: np.ndarray, radius: float | None, axis: int) -> np.ndarray:
+    """``offsets`` (relative positions, x and y along ``axis``) with every one at a distance of
+    ``radius`` or more set to 0; all of them when ``radius`` is None."""
+    if radius is None:
+        return offsets
+    near = np.sqrt(np.sum(np.square(offsets), axis=axis, keepdims=True)) < radius
+    return np.where(near, offsets, 0.0)
+
+
 def least_travel(distances: np.ndarray) -> np.ndarray | None:
     """[B, N]: each agent's landmark in the pairing with the least summed distance, from
     distances [B, agents, landmarks]; None above ASSIGNMENT_MAX_N agents."""
@@ -81,7 +104,7 @@ class SpreadCore(MPECore):
                  dynamic_rescaling: bool = True, benchmark_data: bool = False, curriculum: bool = False,
                  terminate_on_success: bool = False, num_agent_neighbors=None, num_landmark_neighbors=None,
                  radius=None, knn_mode: str = "compact", reward: str = "mpe2", observe_agents: bool = True,
-                 collision_penalty: float = 1.0):
+                 collision_penalty: float = 1.0, agent_radius: float | None = None):
         check_reward(reward)
         self.reward = reward
         self.collision_penalty = check_collision_penalty(collision_penalty, reward)
@@ -96,6 +119,7 @@ class SpreadCore(MPECore):
         self.local_ratio = local_ratio
         self.builtin_comm = bool(builtin_comm)
         self.observe_agents = check_observe_agents(observe_agents)
+        self.agent_radius = check_agent_radius(agent_radius, self.observe_agents)
         self.num_agents = N
         seen = 2 * (N - 1) if self.observe_agents else 0
         obs_dim = 4 + 2 * N + seen + (DIM_C * (N - 1) if self.builtin_comm else 0)
@@ -166,6 +190,7 @@ class SpreadCore(MPECore):
         obs[:, 4: 4 + 2 * n] = (landmarks[None, :] - agents[:, None]).reshape(n, 2 * n, b)
         if self.observe_agents:
             others = agents[self._others] - agents[:, None]  # [N, N-1, 2, B], world order
+            others = seen_within(others, self.agent_radius, axis=2)
             obs[:, 4 + 2 * n: 4 + 2 * n + 2 * (n - 1)] = others.reshape(n, 2 * (n - 1), b)
         # builtin_comm: the other agents' comm states, always 0 (spread's agents are silent)
         return obs

@@ -11,19 +11,26 @@ from gymnasium import spaces
 from mpe2.simple_spread.simple_spread import raw_env as mpe2_raw_env
 
 from envs.mpe_adapter import MPEAdapter
-from envs.mpe_native_spread import (CAPTURE_RADIUS, check_collision_penalty, check_observe_agents, check_reward,
-                                   least_travel, spread_metrics)
+from envs.mpe_native_spread import (CAPTURE_RADIUS, check_agent_radius, check_collision_penalty,
+                                   check_observe_agents, check_reward, least_travel, seen_within,
+                                   spread_metrics)
 
 
 class SpreadEnv(MPEAdapter):
     def __init__(self, N: int = 3, local_ratio: float = 0.5, max_cycles: int = 25,
                  continuous_actions: bool = False, builtin_comm: bool = False, reward: str = "mpe2",
-                 observe_agents: bool = True, collision_penalty: float = 1.0, **scenario_kwargs):
+                 observe_agents: bool = True, collision_penalty: float = 1.0, agent_radius: float | None = None,
+                 **scenario_kwargs):
         if continuous_actions:
             raise ValueError("mpe-spread: only discrete actions are supported (continuous_actions=False)")
         check_reward(reward)
         self.reward = reward
         self.collision_penalty = check_collision_penalty(collision_penalty, reward)
+        self._agent_radius = check_agent_radius(agent_radius, check_observe_agents(observe_agents))
+        if self._agent_radius is not None and (scenario_kwargs.get("num_agent_neighbors") is not None
+                                               or scenario_kwargs.get("radius") is not None):
+            raise ValueError("mpe-spread: agent_radius takes the place of mpe2's num_agent_neighbors and radius; "
+                             "give one or the other")
         raw = mpe2_raw_env(N=N, local_ratio=local_ratio, max_cycles=max_cycles,
                                        continuous_actions=False, **scenario_kwargs)
         # Under partial observability mpe2 keeps one comm slot per observed neighbour.
@@ -43,10 +50,23 @@ class SpreadEnv(MPEAdapter):
         self._contact = sizes[:, None] + sizes[None, :]
 
     def _observe(self, agent: str) -> np.ndarray:
+        if self._agent_radius is not None:
+            return self._observe_near(agent)
         if self._unseen is None:
             return super()._observe(agent)
         obs = self.raw.observe(agent)
         return np.concatenate([obs[: self._unseen.start], obs[self._unseen.stop:]])[: self._obs_len[agent]]
+
+    def _observe_near(self, agent: str) -> np.ndarray:
+        """mpe2's observation with the teammates at ``agent_radius`` or farther read as (0, 0),
+        their slots rewritten from the world's float64 positions as mpe2 computes them."""
+        obs = super()._observe(agent).copy()
+        me = self.raw._index_map[agent]
+        pos = np.array([a.state.p_pos for a in self.world.agents])
+        offsets = seen_within(np.delete(pos, me, axis=0) - pos[me], self._agent_radius, axis=1)  # world order
+        start = 4 + 2 * len(self.world.landmarks)
+        obs[start: start + offsets.size] = offsets.ravel()
+        return obs
 
     def _start_episode(self) -> None:
         self._steps = 0

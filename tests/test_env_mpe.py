@@ -176,6 +176,26 @@ def test_spread_without_observing_agents_sees_itself_and_the_landmarks_only(buil
         envs.make("mpe-spread", observe_agents="no")
 
 
+def test_spread_agent_radius_shows_only_the_teammates_closer_than_it():
+    # Local sensing: agent 1 stands 0.4 from agent 0, agent 2 stands 0.6 away (and 1.0 from
+    # agent 1); with agent_radius 0.5 agent 0 sees agent 1's offset, and (0, 0) for agent 2.
+    env = envs.make("mpe-spread", backend="mpe2", agent_radius=0.5)
+    full = envs.make("mpe-spread", backend="mpe2")
+    for e in (env, full):
+        e.reset(seed=4)
+        for agent, xy in zip(e.world.agents, [(0.1, 0.2), (0.1, 0.6), (0.1, -0.4)]):
+            agent.state.p_pos = np.array(xy)
+    a0, a1, a2 = (env._observe(f"agent_{i}") for i in range(3))
+    seen = full._observe("agent_0")
+    np.testing.assert_array_equal(a0[:10], seen[:10])  # velocity, position, every landmark
+    np.testing.assert_allclose(a0[10:14], [0.0, 0.4, 0.0, 0.0], atol=1e-7)
+    np.testing.assert_allclose(a1[10:14], [0.0, -0.4, 0.0, 0.0], atol=1e-7)  # agent 0, not agent 2
+    np.testing.assert_array_equal(a2[10:14], np.zeros(4, np.float32))  # both 0.6 or more away
+    np.testing.assert_array_equal(full._observe("agent_2")[10:14], np.float32([0.0, 0.6, 0.0, 1.0]))
+    with pytest.raises(ValueError, match="agent_radius takes the place of mpe2's num_agent_neighbors"):
+        envs.make("mpe-spread", agent_radius=0.5, num_agent_neighbors=1)
+
+
 @pytest.mark.parametrize("name", ["mpe-spread", "mpe-speaker-listener", "mpe-reference"])
 def test_builtin_comm_keeps_mpe2_observations_and_state(name):
     env = envs.make(name, backend="mpe2", builtin_comm=True)

@@ -45,6 +45,8 @@ SHORT = [
     ("mpe-spread", {"reward": "team_sum", "observe_agents": False}, 500),
     ("mpe-spread", {"N": 4, "builtin_comm": True, "observe_agents": False}, 300),
     ("mpe-spread", {"reward": "team_sum", "observe_agents": False, "collision_penalty": 5.0}, 300),
+    ("mpe-spread", {"reward": "team_sum", "agent_radius": 0.5, "collision_penalty": 5.0}, 500),
+    ("mpe-spread", {"N": 5, "builtin_comm": True, "agent_radius": 0.9}, 300),
 ]
 
 
@@ -267,6 +269,20 @@ def test_unknown_reward_is_refused_by_both_backends():
     ({"reward": "team_sum", "collision_penalty": True}, "collision_penalty is a number >= 0, got True"),
 ])
 def test_bad_collision_penalty_is_refused_by_both_backends(kw, match):
+    for backend in (None, "mpe2"):
+        with pytest.raises(ValueError, match=re.escape(match)):
+            envs.make("mpe-spread", backend=backend, **kw)
+
+
+@pytest.mark.parametrize("kw,match", [
+    ({"agent_radius": 0}, "agent_radius is a distance > 0, got 0"),
+    ({"agent_radius": -0.5}, "agent_radius is a distance > 0, got -0.5"),
+    ({"agent_radius": float("nan")}, "agent_radius is a distance > 0, got nan"),
+    ({"agent_radius": "0.5"}, "agent_radius is a distance > 0, got '0.5'"),
+    ({"agent_radius": True}, "agent_radius is a distance > 0, got True"),
+    ({"agent_radius": 0.5, "observe_agents": False}, "agent_radius needs observe_agents=true"),
+])
+def test_bad_agent_radius_is_refused_by_both_backends(kw, match):
     for backend in (None, "mpe2"):
         with pytest.raises(ValueError, match=re.escape(match)):
             envs.make("mpe-spread", backend=backend, **kw)

@@ -1,5 +1,6 @@
-"""A process saving checkpoints without pause, killed with SIGKILL at random instants: every time,
-what is on disk loads, whole and consistent (tensors and meta of the same save)."""
+"""A process saving checkpoints without pause, killed with SIGKILL at random instants after its first
+save completed: every time, what is on disk loads, whole and consistent (tensors and meta of the
+same save), and is no older than that first save."""
 
 import random
 import signal
@@ -17,12 +18,15 @@ import numpy as np
 from a3c2.checkpoint import save_checkpoint
 directory = sys.argv[1]
 version = int(sys.argv[2])
-print("ready", flush=True)
 while True:
     version += 1
     rng = np.random.default_rng(version)
     tensors = {"params/g/w": rng.standard_normal((256, 256)).astype(np.float32), "adam/g/w/step": np.array(version, np.float64)}
     save_checkpoint(directory, tensors, {"version": version, "counters": {"env_steps": 10 * version}})
+    if version == int(sys.argv[2]) + 1:
+        # Only now: a kill before any save completed leaves nothing to load, on a slow disk
+        # whatever the sleep; the kills that matter land in the saves after this one.
+        print("saved", flush=True)
 """
 
 
@@ -37,7 +41,7 @@ def test_sigkill_during_saves_always_leaves_a_whole_checkpoint(tmp_path):
     for _ in range(6):
         saver = subprocess.Popen([sys.executable, "-c", SAVER, str(directory), str(last)], stdout=subprocess.PIPE)
         try:
-            assert saver.stdout.readline() == b"ready\n"
+            assert saver.stdout.readline() == b"saved\n"
             time.sleep(rng.uniform(0.05, 0.5))
         finally:
             saver.send_signal(signal.SIGKILL)
@@ -45,9 +49,8 @@ def test_sigkill_during_saves_always_leaves_a_whole_checkpoint(tmp_path):
             saver.stdout.close()
         tensors, meta = load_checkpoint(directory)
         version = meta["version"]
-        assert version >= last  # a kill never loses a save that had completed
+        assert version > last  # a kill never loses a save that had completed
         assert meta["counters"]["env_steps"] == 10 * version
         assert float(tensors["adam/g/w/step"]) == version
         assert np.array_equal(tensors["params/g/w"], expected_weights(version))
         last = version
-    assert last > 6  # saves did complete between the kills

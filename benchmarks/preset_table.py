@@ -27,12 +27,17 @@ from a3c2.config import config_from_preset, preset_names
 from a3c2.policy_bounds import measure
 
 A3C2 = [sys.executable, "-m", "a3c2"]
-# The metric each preset is judged by beside the return (None: the return alone).
+# The metric each environment is judged by beside the return (None: the return alone).
 KEY_METRIC = {
     "hidden-reward": "env/found", "traffic": "env/crashes", "pursuit": "env/prey_captured",
     "navigation": "env/covered", "mpe-spread": "env/min_dist_sum", "mpe-speaker-listener": "env/final_dist",
-    "mpe-reference": "env/final_dist", "mpe-tag": "env/touches",
+    "mpe-reference": "env/final_dist", "mpe-tag": "env/touches", "mpe-tag-duel": "env/touches",
 }
+
+
+def key_metric(preset: str) -> str | None:
+    """The key metric of the preset's environment (two presets may share one: mpe-spread-local)."""
+    return KEY_METRIC.get(config_from_preset(preset).env.name)
 
 
 def train(preset: str, cc: int | None, seed: int, run_dir: Path, extra: list[str]) -> float:
@@ -56,13 +61,13 @@ def random_policy(preset: str, episodes: int, seed: int = 99) -> dict:
     """Uniform random actions on the preset's env, with eval's episode-fair counting."""
     cfg = config_from_preset(preset)
     result = measure(cfg.env.name, "random", episodes, seed, **cfg.env.kwargs)
-    metric = KEY_METRIC[preset]
+    metric = key_metric(preset)
     return {"return_mean": result["return_mean"], metric: result.get(metric, float("nan"))}
 
 
 def row(preset: str, results: list[dict], rand: dict) -> str:
     cfg = config_from_preset(preset)
-    metric = KEY_METRIC[preset]
+    metric = key_metric(preset)
 
     def mean(kind: str, key: str) -> str:
         vals = [r[kind][key] for r in results]

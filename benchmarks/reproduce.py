@@ -57,7 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from a3c2.config import config_from_preset, preset_names
-from preset_table import KEY_METRIC  # benchmarks/, this script's folder
+from preset_table import key_metric  # benchmarks/, this script's folder
 
 A3C2 = [sys.executable, "-m", "a3c2"]
 PROBE = [sys.executable, "-m", "a3c2.message_probe"]
@@ -335,7 +335,7 @@ def final_training_return(run_dirs: list[str]) -> float | None:
 
 def figure(fig: str, args, variants: list[Variant]) -> int:
     """fig10 or fig14: train and evaluate every run, then the figures and the table."""
-    metric = KEY_METRIC.get(args.env)
+    metric = key_metric(args.env)
     specs = run_specs(args, variants)
     episodes = args.episodes or EVAL_EPISODES
     logs = args.out / "logs"

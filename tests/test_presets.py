@@ -14,7 +14,8 @@ from a3c2.config import config_from_preset, preset_names, preset_row
 TABLE1 = {
     "hidden-reward": (0.95, 1e-4, 3, 20, 2), "traffic": (0.1, 1e-4, 3, 1, 2),
     "pursuit": (0.95, 5e-5, 12, 10, 6), "navigation": (0.95, 1e-4, 3, 20, 4),
-    "mpe-spread": (0.001, 1e-4, 3, 10, 8), "mpe-speaker-listener": (0.001, 1e-4, 3, 10, 8),
+    "mpe-spread": (0.001, 1e-4, 3, 10, 8), "mpe-spread-local": (0.001, 1e-4, 3, 10, 8),  # spread's row again
+    "mpe-speaker-listener": (0.001, 1e-4, 3, 10, 8),
     "mpe-reference": (0.001, 1e-4, 3, 10, 8), "mpe-tag": (0.95, 1e-4, 12, 10, 8),
     "mpe-tag-duel": (0.95, 1e-4, 12, 10, 8),  # Tag's row again: the self-play stage of its learned prey
 }
@@ -55,8 +56,8 @@ def test_flags_still_override_the_paper_values():
     assert cfg.train.lr == 3e-4 and cfg.train.workers == 3
 
 
-def run_a3c2(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "a3c2", *args], capture_output=True, text=True, timeout=60)
+def run_a3c2(*args, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "a3c2", *args], capture_output=True, text=True, timeout=timeout)
 
 
 def test_presets_command_lists_every_preset_with_its_budget_and_departures():
@@ -75,7 +76,7 @@ def test_presets_command_lists_every_preset_with_its_budget_and_departures():
 def test_train_passes_paper_to_the_server(tmp_path):
     out = tmp_path / "run"
     proc = run_a3c2("train", "--preset", "hidden-reward", "--paper", "--max-steps", "200", "--workers", "1",
-                    "--out", str(out), "--no-progress")
+                    "--out", str(out), "--no-progress", timeout=240)  # a server and a worker start: slow on a loaded machine
     assert proc.returncode == 0, proc.stderr
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["train"]["lr"] == 1e-4 and cfg["train"]["envs_per_worker"] == 1

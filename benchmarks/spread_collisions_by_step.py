@@ -41,12 +41,11 @@ class CountingSpreadCore(SpreadCore):
         self.pairs_by_step = np.zeros(self.max_cycles)
 
     def step(self, actions):
-        t = self.t.copy()  # the copies reset after this step are reset by NativeVecEnv, later
+        # The step's pairs are what it adds to SpreadCore's own episode count; the copies that end
+        # here are reset by NativeVecEnv after the step, so the count still holds them now.
+        t, before = self.t.copy(), self._collisions.copy()
         result = super().step(actions)
-        agents = self.pos[: self.N]
-        touching = np.triu(np.ones((self.N, self.N), bool), k=1)[:, :, None] & (
-            self.distance(agents[:, None], agents[None, :]) < self._contact)
-        np.add.at(self.pairs_by_step, t, touching.sum(axis=(0, 1)))
+        np.add.at(self.pairs_by_step, t, self._collisions - before)
         return result
 
 

@@ -1,9 +1,9 @@
 """Distributed execution with real processes on loopback: the world node in the test process (or
 in ``a3c2 deploy``), one process per agent; every test is time-bounded and kills only its own PIDs.
 
-The checkpoint is trained once for the module (hidden-reward, CC = 20, 1.5M steps at lr 1e-3,
-~40 s in-process): at that point communication clearly matters (greedy return ~57 with every
-message, ~23 with none), which the loss test needs.
+The checkpoint is trained once for the module (the hidden-reward preset's learning rate and
+rollout, CC = 20, 400k steps, ~20 s in-process): at that point communication clearly matters
+(greedy return ~44 with every message, ~15 with none), which the loss test needs.
 """
 
 import json
@@ -32,7 +32,7 @@ pytestmark = pytest.mark.timeout(240)
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     cfg = config_from_preset("hidden-reward", {
-        "train.workers": 1, "train.envs_per_worker": 64, "train.lr": 1e-3, "train.max_steps": 1_500_000,
+        "train.workers": 1, "train.envs_per_worker": 64, "train.max_steps": 400_000,
         "train.seed": 7, "train.log_interval": 5.0}).check()
     out = tmp_path_factory.mktemp("deploy") / "run"
     prepare_run_dir(out, cfg)

@@ -22,7 +22,7 @@ def random_policy_return(episodes=400, seed=3):
 
 def test_short_training_run_beats_random_policy(tmp_path):
     cfg = config_from_preset("hidden-reward", {
-        "train.workers": 1, "train.envs_per_worker": 32, "train.lr": 1e-3, "train.max_steps": 300_000,
+        "train.workers": 1, "train.envs_per_worker": 64, "train.max_steps": 150_000,
         "train.seed": 7, "train.log_interval": 1.0}).check()
     run_dir = tmp_path / "run"
     prepare_run_dir(run_dir, cfg)

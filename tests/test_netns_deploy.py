@@ -10,10 +10,11 @@ README's recipe: ``a3c2 deploy world`` on one host, one ``a3c2 deploy agent`` pe
   the team's return under 30 % real loss is its return under 30 % injected loss, and nothing
   blocks or is left running.
 
-The team is hidden-reward with two agents, trained here for 1M steps (~10 s on 2 cores). Its
-messages matter only somewhat at that point next to the spread of returns (std ~11), so the
-lossy-link test compares returns episode by episode (the same seed gives the same episodes) and
-prints how far the no-loss and all-lost teams are on those episodes, for scale.
+The team is hidden-reward with two agents, trained here for 500k steps (~15 s on 2 cores). Its
+messages matter only somewhat at that point next to the spread of returns (greedy ~13 with every
+message, ~5 with none, std ~12), so the lossy-link test compares returns episode by episode (the
+same seed gives the same episodes) and prints how far the no-loss and all-lost teams are on those
+episodes, for scale.
 """
 
 import json
@@ -49,7 +50,7 @@ EXIT_TIMEOUT_S = 30
 def run_dir(tmp_path_factory):
     cfg = config_from_preset("hidden-reward", {
         "env.kwargs": {"num_agents": 2}, "model.comm_channels": 8, "model.size_x": 2, "train.workers": 1,
-        "train.envs_per_worker": 64, "train.lr": 2e-3, "train.max_steps": 1_000_000, "train.seed": 7,
+        "train.envs_per_worker": 64, "train.lr": 2e-3, "train.max_steps": 500_000, "train.seed": 7,
         "train.log_interval": 5.0}).check()
     out = tmp_path_factory.mktemp("netns-deploy") / "run"
     prepare_run_dir(out, cfg)

@@ -102,9 +102,10 @@ def _distinguishing_labels(configs: list[dict]) -> list[str]:
     return labels
 
 
-def plot_groups(groups: list[Group], x: str, metric: str, out: Path, title: str | None = None,
-                bounds: dict[str, float] | None = None) -> None:
-    """Draw every group's curve (and horizontal reference lines ``bounds``) into ``out``."""
+def draw_groups(groups: list[Group], x: str, metric: str, title: str | None = None,
+                bounds: dict[str, float] | None = None, ylim: tuple[float, float] | None = None):
+    """A matplotlib figure of every group's curve and horizontal reference lines ``bounds``;
+    ``ylim`` fixes the y range (a curve that ends near 0 after starting far above it)."""
     import matplotlib
 
     matplotlib.use("Agg")  # headless: no display is needed or used
@@ -117,15 +118,28 @@ def plot_groups(groups: list[Group], x: str, metric: str, out: Path, title: str 
         if len(group.runs) > 1:
             ax.fill_between(grid, mean - std, mean + std, color=line.get_color(), alpha=0.2, linewidth=0)
     for name, value in (bounds or {}).items():
+        if ylim is not None and not ylim[0] <= value <= ylim[1]:
+            continue  # a label drawn outside the axes would float over the title
         ax.axhline(value, linestyle="--", linewidth=1, color="grey")
         ax.annotate(name, (1.0, value), xycoords=("axes fraction", "data"), ha="right", va="bottom",
                     fontsize=8, color="dimgrey")
+    if ylim is not None:
+        ax.set_ylim(*ylim)
     ax.set_xlabel(X_AXES[x])
     ax.set_ylabel(metric.replace("env/", "") + (" (mean over episodes)" if metric == "return_mean" else ""))
     ax.set_title(title or groups[0].runs[0].config.get("env", {}).get("name", ""))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
+    return fig
+
+
+def plot_groups(groups: list[Group], x: str, metric: str, out: Path, title: str | None = None,
+                bounds: dict[str, float] | None = None, ylim: tuple[float, float] | None = None) -> None:
+    """``draw_groups`` into the file ``out`` (its suffix picks the format)."""
+    import matplotlib.pyplot as plt
+
+    fig = draw_groups(groups, x, metric, title, bounds, ylim)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
     plt.close(fig)

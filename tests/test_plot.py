@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from a3c2.config import config_from_preset
-from a3c2.learning_curves import CurveError, group_runs, load_run
+from a3c2.learning_curves import CurveError, draw_groups, group_runs, load_run
 
 
 def make_run(root, name, cc, seed, points):
@@ -65,10 +65,23 @@ def test_plot_writes_png_svg_and_pdf(runs, tmp_path):
     assert "2 curve(s) of return_mean against env_steps" in proc.stdout
 
 
+def test_ylim_fixes_the_y_range_and_drops_the_bounds_outside_it(runs):
+    groups = group_runs([load_run(r) for r in runs])
+    fig = draw_groups(groups, "env_steps", "return_mean", bounds={"random": 2.5, "oracle": 144.0}, ylim=(0.0, 5.0))
+    ax = fig.axes[0]
+    assert ax.get_ylim() == (0.0, 5.0)
+    assert [t.get_text() for t in ax.texts] == ["random"]  # the oracle's line lies above the range
+    fig = draw_groups(groups, "env_steps", "return_mean", bounds={"oracle": 144.0})
+    assert ax.get_ylim() != fig.axes[0].get_ylim() and fig.axes[0].get_ylim()[1] >= 144.0
+    proc = run_plot(*runs, "--out", runs[0].parent / "zoom.png", "--ylim", "0", "5")
+    assert proc.returncode == 0, proc.stderr
+
+
 @pytest.mark.parametrize("extra,needle", [
     (["--metric", "env/nothing"], "no metrics line reports 'env/nothing'"),
     (["--label", "only-one"], "1 --label for 2 curves"),
     (["--bound", "random"], "--bound needs NAME=NUMBER"),
+    (["--ylim", "3", "0"], "--ylim needs LOW < HIGH, got 3 0"),
 ])
 def test_bad_input_is_one_line_and_exit_2(runs, tmp_path, extra, needle):
     proc = run_plot(*runs, "--out", tmp_path / "f.png", *extra)

@@ -36,12 +36,16 @@ def _bounds(items) -> dict[str, float]:
 @click.option("--bound", "bounds", multiple=True, metavar="NAME=VALUE",
               help="a horizontal reference line, e.g. random=2.4 (repeatable)")
 @click.option("--title", default=None, help="figure title (default: the environment)")
-def plot_command(run_dirs, out, x_axis, metric, labels, bounds, title):
+@click.option("--ylim", nargs=2, type=float, default=None, metavar="LOW HIGH",
+              help="y range of the figure (default: the curves' own)")
+def plot_command(run_dirs, out, x_axis, metric, labels, bounds, title, ylim):
     """Plot learning curves of RUN_DIRS; runs that differ only by seed become one curve."""
     if out.suffix.lower() not in FORMATS:
         raise UserError(f"--out must end in {', '.join(FORMATS)}, got {out.name!r}")
     reference = _bounds(bounds)
+    if ylim is not None and not ylim[0] < ylim[1]:
+        raise UserError(f"--ylim needs LOW < HIGH, got {ylim[0]:g} {ylim[1]:g}")
     with user_errors(CurveError):
         groups = group_runs([load_run(d) for d in run_dirs], list(labels))
-        plot_groups(groups, x_axis, metric, out, title, reference)
+        plot_groups(groups, x_axis, metric, out, title, reference, ylim)
     click.echo(f"wrote {out}: {len(groups)} curve(s) of {metric} against {x_axis}")

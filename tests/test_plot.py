@@ -8,7 +8,9 @@ import sys
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
+from a3c2.cli import main
 from a3c2.config import config_from_preset
 from a3c2.learning_curves import CurveError, draw_groups, group_runs, load_run
 
@@ -52,17 +54,28 @@ def test_other_axes_and_metrics(runs):
 
 
 def run_plot(*args):
+    """``a3c2 plot`` as a user runs it: its own process."""
     return subprocess.run([sys.executable, "-m", "a3c2", "plot", *map(str, args)], capture_output=True, text=True,
                           timeout=120)
 
 
+def plot_here(*args):
+    """``a3c2 plot`` through the CLI's entry group, in this process (a process start costs
+    seconds, mostly imports): exit code and the text a user would see, stdout and stderr."""
+    return CliRunner().invoke(main, ["plot", *map(str, args)])
+
+
 def test_plot_writes_png_svg_and_pdf(runs, tmp_path):
+    labels = ("--bound", "random=2.5", "--label", "CC=20", "--label", "CC=0")
+    proc = run_plot(*runs, "--out", tmp_path / "figs" / "fig.png", *labels)
+    assert proc.returncode == 0, proc.stderr
+    assert "2 curve(s) of return_mean against env_steps" in proc.stdout
+    for name in ("fig.svg", "fig.pdf"):
+        result = plot_here(*runs, "--out", tmp_path / "figs" / name, *labels)
+        assert result.exit_code == 0, result.output
     for name, magic in [("fig.png", b"\x89PNG"), ("fig.svg", b"<?xml"), ("fig.pdf", b"%PDF")]:
         out = tmp_path / "figs" / name
-        proc = run_plot(*runs, "--out", out, "--bound", "random=2.5", "--label", "CC=20", "--label", "CC=0")
-        assert proc.returncode == 0, proc.stderr
         assert out.read_bytes().startswith(magic) and out.stat().st_size > 1000
-    assert "2 curve(s) of return_mean against env_steps" in proc.stdout
 
 
 def test_ylim_fixes_the_y_range_and_drops_the_bounds_outside_it(runs):
@@ -73,8 +86,10 @@ def test_ylim_fixes_the_y_range_and_drops_the_bounds_outside_it(runs):
     assert [t.get_text() for t in ax.texts] == ["random"]  # the oracle's line lies above the range
     fig = draw_groups(groups, "env_steps", "return_mean", bounds={"oracle": 144.0})
     assert ax.get_ylim() != fig.axes[0].get_ylim() and fig.axes[0].get_ylim()[1] >= 144.0
-    proc = run_plot(*runs, "--out", runs[0].parent / "zoom.png", "--ylim", "0", "5")
-    assert proc.returncode == 0, proc.stderr
+    out = runs[0].parent / "zoom.png"
+    result = plot_here(*runs, "--out", out, "--ylim", "0", "5")
+    assert result.exit_code == 0, result.output
+    assert out.read_bytes().startswith(b"\x89PNG")
 
 
 @pytest.mark.parametrize("extra,needle", [
@@ -84,13 +99,13 @@ def test_ylim_fixes_the_y_range_and_drops_the_bounds_outside_it(runs):
     (["--ylim", "3", "0"], "--ylim needs LOW < HIGH, got 3 0"),
 ])
 def test_bad_input_is_one_line_and_exit_2(runs, tmp_path, extra, needle):
-    proc = run_plot(*runs, "--out", tmp_path / "f.png", *extra)
-    assert proc.returncode == 2 and needle in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    result = plot_here(*runs, "--out", tmp_path / "f.png", *extra)
+    assert result.exit_code == 2 and needle in result.output and len(result.output.strip().splitlines()) == 1
     assert not (tmp_path / "f.png").exists()
 
 
 def test_a_directory_that_is_not_a_run_and_a_bad_suffix_are_refused(tmp_path, runs):
-    proc = run_plot(tmp_path, "--out", tmp_path / "f.png")
-    assert proc.returncode == 2 and "is not a run directory" in proc.stderr
-    proc = run_plot(*runs, "--out", tmp_path / "f.jpg")
-    assert proc.returncode == 2 and "--out must end in .png, .svg, .pdf" in proc.stderr
+    proc = run_plot(tmp_path, "--out", tmp_path / "f.png")  # the user's path: a process, stderr, exit 2
+    assert proc.returncode == 2 and "is not a run directory" in proc.stderr and len(proc.stderr.splitlines()) == 1
+    result = plot_here(*runs, "--out", tmp_path / "f.jpg")
+    assert result.exit_code == 2 and "--out must end in .png, .svg, .pdf" in result.output

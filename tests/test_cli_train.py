@@ -1,10 +1,15 @@
-"""`a3c2 train` and `a3c2 eval` as a user runs them: real processes, files on disk, exit codes."""
+"""`a3c2 train` and `a3c2 eval` as a user runs them: real processes, files on disk, exit codes
+(the many bad-input cases after the first go through the CLI group in-process: a process start
+costs seconds, mostly imports, and the path from the flags to the error is the same)."""
 
 import json
 import subprocess
 import sys
 
 import pytest
+from click.testing import CliRunner
+
+from a3c2.cli import main
 
 A3C2 = [sys.executable, "-m", "a3c2"]
 
@@ -44,8 +49,15 @@ def test_eval_json_reports_return_and_channel(trained):
     assert json.loads(res.stdout)["channel"]["messages_lost"] == json.loads(res.stdout)["channel"]["messages_attempted"]
 
 
+def test_bad_training_input_in_a_process_is_one_line_on_stderr_exit_2_and_writes_nothing(tmp_path):
+    out = tmp_path / "never"
+    res = run("train", "--preset", "nope", "--out", str(out), "--max-steps", "10")
+    assert res.returncode == 2
+    assert len(res.stderr.strip().splitlines()) == 1 and "unknown preset" in res.stderr
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("args,needle", [
-    (["--preset", "nope"], "unknown preset"),
     (["--preset", "hidden-reward", "--p-loss", "-0.1"], "--p-loss"),
     (["--preset", "hidden-reward", "--p-jumble", "1.5"], "--p-jumble"),
     (["--preset", "hidden-reward", "--comm-channels", "-1"], "--comm-channels"),
@@ -55,9 +67,9 @@ def test_eval_json_reports_return_and_channel(trained):
 ])
 def test_bad_training_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, needle):
     out = tmp_path / "never"
-    res = run("train", *args, "--out", str(out), "--max-steps", "10")
-    assert res.returncode == 2
-    assert len(res.stderr.strip().splitlines()) == 1 and needle in res.stderr
+    res = CliRunner().invoke(main, ["train", *args, "--out", str(out), "--max-steps", "10"])
+    assert res.exit_code == 2, res.output
+    assert len(res.output.strip().splitlines()) == 1 and needle in res.output
     assert not out.exists()
 
 

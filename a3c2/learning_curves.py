@@ -137,9 +137,9 @@ def draw_groups(groups: list[Group], x: str, metric: str, title: str | None = No
 def plot_groups(groups: list[Group], x: str, metric: str, out: Path, title: str | None = None,
                 bounds: dict[str, float] | None = None, ylim: tuple[float, float] | None = None) -> None:
     """``draw_groups`` into the file ``out`` (its suffix picks the format)."""
-    import matplotlib.pyplot as plt
-
     fig = draw_groups(groups, x, metric, title, bounds, ylim)
+    import matplotlib.pyplot as plt  # after draw_groups has chosen the headless backend
+
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
     plt.close(fig)

@@ -86,6 +86,9 @@ def test_ylim_fixes_the_y_range_and_drops_the_bounds_outside_it(runs):
     assert [t.get_text() for t in ax.texts] == ["random"]  # the oracle's line lies above the range
     fig = draw_groups(groups, "env_steps", "return_mean", bounds={"oracle": 144.0})
     assert ax.get_ylim() != fig.axes[0].get_ylim() and fig.axes[0].get_ylim()[1] >= 144.0
+    import matplotlib.pyplot as plt  # draw_groups has chosen the headless backend
+
+    plt.close("all")
     out = runs[0].parent / "zoom.png"
     result = plot_here(*runs, "--out", out, "--ylim", "0", "5")
     assert result.exit_code == 0, result.output

@@ -12,10 +12,11 @@ What each figure shows:
   seeds 1..K, the preset's values otherwise. ``OUT/fig10-ENV.png`` holds the training return
   against training episodes (the paper's axis; ``--x`` changes it), one curve per CC, the mean
   over seeds with a band of one standard deviation; ``OUT/fig10-ENV-METRIC.png`` the env's key
-  metric the same way. ``OUT/fig10-ENV.md`` / ``.json`` tabulate per CC the greedy ``a3c2 eval``
-  return and key metric of the final checkpoints (mean ± std over seeds, standard error), the
-  env steps and wall time per run, and the reference policies of ``a3c2 bounds`` (random, the
-  scripted team where the env has one, the oracle), also drawn as dashed lines.
+  metric the same way. ``OUT/fig10-ENV.md`` / ``.json`` tabulate per CC the greedy and the
+  sampled ``a3c2 eval`` return and key metric of the final checkpoints (mean ± std over seeds,
+  standard error), the env steps and wall time per run, and the reference policies of
+  ``a3c2 bounds`` (random, the scripted team where the env has one, the oracle), also drawn as
+  dashed lines.
 - **fig14**: the preset (its own CC) with a noiseless channel, P_loss = 0.5, Gaussian noise
   0.5, P_jumble = 0.5, all three together, and CC = 0 (Section 5.4's values); the same outputs
   as ``fig14-ENV.*``, plus a dashed line at the noiseless runs' final training return (the
@@ -141,7 +142,7 @@ def run_specs(args, variants: list[Variant]) -> list[RunSpec]:
     return specs
 
 
-# --- one run: train, then greedy eval ---------------------------------------------------------
+# --- one run: train, then greedy and sampled eval ---------------------------------------------------------
 
 class RunFailed(RuntimeError):
     pass
@@ -174,9 +175,9 @@ def checkpoint_counters(run_dir: Path) -> dict:
 
 def train_and_eval(spec: RunSpec, episodes: int, logs: Path) -> dict:
     """The run's result: its eval json, wall time and env steps (reused when already done)."""
-    train_file, eval_file = spec.run_dir / "train.json", spec.run_dir / "eval.json"
+    train_file = spec.run_dir / "train.json"
     log = logs / f"{spec.run_dir.name}.log"
-    done_before = eval_file.is_file() and train_file.is_file()
+    done_before = (spec.run_dir / "eval.json").is_file() and train_file.is_file()
     if train_file.is_file():
         trained = json.loads(train_file.read_text())
         if trained["flags"] != list(spec.train_flags):
@@ -189,13 +190,25 @@ def train_and_eval(spec: RunSpec, episodes: int, logs: Path) -> dict:
         trained = {"flags": list(spec.train_flags), "wall_s": time.monotonic() - start,
                    "env_steps": int(checkpoint_counters(spec.run_dir).get("env_steps", 0))}
         write_json(train_file, trained)
-    if done_before:
-        result = json.loads(eval_file.read_text())
-    else:
-        result = json.loads(run_command([*A3C2, "eval", str(spec.run_dir), "--episodes", str(episodes), "--json"], log))
-        write_json(eval_file, result)
+    greedy, sampled = (evaluation(spec.run_dir, episodes, log, sample) for sample in (False, True))
     return {"variant": spec.variant.key, "label": spec.variant.label, "seed": spec.seed, "run": str(spec.run_dir),
-            "wall_s": trained["wall_s"], "env_steps": trained["env_steps"], "eval": result, "reused": done_before}
+            "wall_s": trained["wall_s"], "env_steps": trained["env_steps"], "eval": greedy, "eval_sample": sampled,
+            "reused": done_before}
+
+
+def evaluation(run_dir: Path, episodes: int, log: Path, sample: bool) -> dict:
+    """``a3c2 eval`` of the run, greedy or sampled, kept in the run directory and reused from there.
+
+    Both are tabulated: a memoryless greedy policy can loop or deadlock where the sampled one,
+    the policy that was trained, gets through (traffic's CC = 0), so the two can order the
+    variants differently."""
+    path = run_dir / ("eval-sample.json" if sample else "eval.json")
+    if path.is_file():
+        return json.loads(path.read_text())
+    cmd = [*A3C2, "eval", str(run_dir), "--episodes", str(episodes), "--json", *(["--sample"] if sample else [])]
+    result = json.loads(run_command(cmd, log))
+    write_json(path, result)
+    return result
 
 
 def run_all(tasks: list, jobs: int, describe) -> tuple[list, list[str]]:
@@ -270,10 +283,14 @@ def summarize(variants: list[Variant], results: list[dict], metric: str | None) 
             "seeds": [r["seed"] for r in runs],
             "return": stats(r["eval"]["return_mean"] for r in runs),
             "metric": stats(r["eval"].get(metric) for r in runs) if metric else None,
+            "sampled_return": stats(r["eval_sample"]["return_mean"] for r in runs),
+            "sampled_metric": stats(r["eval_sample"].get(metric) for r in runs) if metric else None,
             "env_steps": stats(r["env_steps"] for r in runs),
             "wall_s": stats(r["wall_s"] for r in runs),
             "runs": [{k: r[k] for k in ("seed", "run", "wall_s", "env_steps")} | {
-                "return_mean": r["eval"]["return_mean"], "metric": r["eval"].get(metric) if metric else None}
+                "return_mean": r["eval"]["return_mean"], "metric": r["eval"].get(metric) if metric else None,
+                "sampled_return_mean": r["eval_sample"]["return_mean"],
+                "sampled_metric": r["eval_sample"].get(metric) if metric else None}
                 for r in runs],
         })
     return rows
@@ -291,17 +308,19 @@ def _cell(s: dict | None, digits: int = 2) -> str:
 def markdown(title: str, rows: list[dict], metric: str | None, bound: dict, episodes: int) -> str:
     name = metric[4:] if metric else "metric"
     lines = [f"# {title}", "",
-             f"Greedy `a3c2 eval` of each final checkpoint ({episodes} episodes); mean ± std over seeds "
-             "(ddof=1) and standard error.", "",
-             f"| variant | seeds | greedy return | {name} | env steps per run | wall per run (s) |",
-             "|---|---|---|---|---|---|"]
+             f"Greedy and sampled `a3c2 eval` of each final checkpoint ({episodes} episodes each); mean ± std "
+             "over seeds (ddof=1) and standard error.", "",
+             f"| variant | seeds | greedy return | {name} | sampled return | sampled {name} "
+             "| env steps per run | wall per run (s) |",
+             "|---|---|---|---|---|---|---|---|"]
     for row in rows:
         lines.append(f"| {row['label']} | {len(row['seeds'])} | {_cell(row['return'])} | {_cell(row['metric'])} "
+                     f"| {_cell(row['sampled_return'])} | {_cell(row['sampled_metric'])} "
                      f"| {row['env_steps']['mean']:,.0f} | {row['wall_s']['mean']:.0f} |")
-    for policy, result in bound.items():
+    for policy, result in bound.items():  # a reference policy is evaluated one way only
         value = result.get(metric) if metric else None
         lines.append(f"| {policy} policy | – | {result['return_mean']:.2f} | "
-                     f"{'–' if value is None else f'{value:.2f}'} | – | – |")
+                     f"{'–' if value is None else f'{value:.2f}'} | – | – | – | – |")
     return "\n".join(lines) + "\n"
 
 
@@ -344,6 +363,7 @@ def figure(fig: str, args, variants: list[Variant]) -> int:
     def describe(r: dict) -> str:
         m = f", {metric[4:]} {r['eval'].get(metric, float('nan')):.2f}" if metric else ""
         return (f"{Path(r['run']).name}: greedy return {r['eval']['return_mean']:.2f}{m}, "
+                f"sampled {r['eval_sample']['return_mean']:.2f}, "
                 f"{r['env_steps']:,} env steps, {r['wall_s']:.0f} s" + (" (done before)" if r["reused"] else ""))
 
     results, failures = run_all([lambda s=s: train_and_eval(s, episodes, logs) for s in specs], args.jobs, describe)
@@ -526,7 +546,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--max-steps", type=int, default=None, help="env steps per run (fig11: per population)")
     ap.add_argument("--out", type=Path, default=Path("runs/reproduce"))
     ap.add_argument("--episodes", type=int, default=None,
-                    help=f"greedy eval episodes per run (default {EVAL_EPISODES}; fig11: probe episodes, {PROBE_EPISODES})")
+                    help=f"eval episodes per run, greedy and sampled each (default {EVAL_EPISODES}; fig11: probe episodes, {PROBE_EPISODES})")
     ap.add_argument("--jobs", type=int, default=1, help="trainings at once (each uses 3 processes)")
     ap.add_argument("--cc", type=int, nargs="+", default=list(FIG10_CC), help="fig10: the CC values")
     ap.add_argument("--stages", type=int, default=10, help="fig11: snapshots per population")

@@ -38,7 +38,12 @@ def test_fig10_table_holds_the_measured_numbers(tmp_path):
         assert row["metric"]["mean"] == measured["env/found"]
         assert row["env_steps"]["mean"] == trained["env_steps"] >= 20000
         assert row["wall_s"]["mean"] == trained["wall_s"] > 0
-        assert f"| CC={cc} | 1 | {measured['return_mean']:.2f} | {measured['env/found']:.2f} |" in md
+        sampled = json.loads((run / "eval-sample.json").read_text())
+        assert sampled["episodes"] == 8 and sampled["policy"] == "sampled"
+        assert row["sampled_return"]["mean"] == sampled["return_mean"]
+        assert row["sampled_metric"]["mean"] == sampled["env/found"]
+        assert (f"| CC={cc} | 1 | {measured['return_mean']:.2f} | {measured['env/found']:.2f} "
+                f"| {sampled['return_mean']:.2f} | {sampled['env/found']:.2f} |") in md
     from a3c2.cli import main as cli
 
     if "bounds" in cli.commands:  # `a3c2 bounds` where it exists: every policy, in the table and the figure
@@ -51,6 +56,12 @@ def test_fig10_table_holds_the_measured_numbers(tmp_path):
         reproduce.fig10_variants([2]))[0]
     again = reproduce.train_and_eval(spec, 8, tmp_path / "logs")
     assert again["reused"] and again["eval"] == json.loads((spec.run_dir / "eval.json").read_text())
+    # A run from before the sampled eval existed gets only that eval, not a new training.
+    (spec.run_dir / "eval-sample.json").unlink()
+    trained_at = (spec.run_dir / "train.json").stat().st_mtime_ns
+    later = reproduce.train_and_eval(spec, 8, tmp_path / "logs")
+    assert later["eval_sample"]["policy"] == "sampled" and later["eval"] == again["eval"]
+    assert (spec.run_dir / "train.json").stat().st_mtime_ns == trained_at
 
 
 def test_stats_and_bounds_formats():

@@ -21,6 +21,7 @@ What each figure shows:
   0.5, P_jumble = 0.5, all three together, and CC = 0 (Section 5.4's values); the same outputs
   as ``fig14-ENV.*``, plus a dashed line at the noiseless runs' final training return (the
   paper's dashed plot). Every run is evaluated with the channel it was trained with.
+  ``--variants loss cc0`` runs only those (keys: none, loss, noise, jumble, all, cc0).
 - **fig11**: Traffic, CC = 1, two populations (seeds 1 and 2). Each is trained in ``--stages``
   stages of equal env steps: ``a3c2 train`` for the first, then ``a3c2 server --resume`` with
   its workers (``run_processes`` of ``a3c2 train``) up to the next step count; after every
@@ -100,6 +101,9 @@ class RunSpec:
 
 def fig10_variants(ccs) -> list[Variant]:
     return [Variant(f"cc{cc}", f"CC={cc}", ("--comm-channels", str(cc))) for cc in dict.fromkeys(ccs)]
+
+
+FIG14_KEYS = ("none", "loss", "noise", "jumble", "all", "cc0")
 
 
 def fig14_variants(preset: str) -> list[Variant]:
@@ -549,6 +553,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help=f"eval episodes per run, greedy and sampled each (default {EVAL_EPISODES}; fig11: probe episodes, {PROBE_EPISODES})")
     ap.add_argument("--jobs", type=int, default=1, help="trainings at once (each uses 3 processes)")
     ap.add_argument("--cc", type=int, nargs="+", default=list(FIG10_CC), help="fig10: the CC values")
+    ap.add_argument("--variants", nargs="+", default=None, metavar="KEY",
+                    help=f"fig14: only these variants, of {' '.join(FIG14_KEYS)} (default: all)")
     ap.add_argument("--stages", type=int, default=10, help="fig11: snapshots per population")
     ap.add_argument("--x", choices=("episodes", "env_steps", "time"), default="episodes",
                     help="fig10/fig14 figure axis (the paper's: training episodes)")
@@ -561,6 +567,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     args.seeds = args.seeds or (FIG11_SEEDS if args.figure == "fig11" else 3)
     if args.seeds < 1 or args.jobs < 1 or args.stages < 1 or (args.episodes is not None and args.episodes < 1):
         ap.error("--seeds, --jobs, --stages and --episodes must be >= 1")
+    if args.variants is not None:
+        unknown = [v for v in args.variants if v not in FIG14_KEYS]
+        if args.figure != "fig14" or unknown:
+            ap.error(f"--variants is for fig14 and takes {' '.join(FIG14_KEYS)}" + (f", not {' '.join(unknown)}" if unknown else ""))
     return args
 
 
@@ -573,8 +583,14 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     if args.figure == "fig11":
         return fig11(args)
-    variants = fig10_variants(args.cc) if args.figure == "fig10" else fig14_variants(args.env)
-    return figure(args.figure, args, variants)
+    return figure(args.figure, args, chosen_variants(args))
+
+
+def chosen_variants(args) -> list[Variant]:
+    """fig10: one variant per --cc value; fig14: the paper's six, or those --variants names."""
+    if args.figure == "fig10":
+        return fig10_variants(args.cc)
+    return [v for v in fig14_variants(args.env) if args.variants is None or v.key in args.variants]
 
 
 if __name__ == "__main__":

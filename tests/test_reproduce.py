@@ -88,6 +88,18 @@ def test_fig14_uses_the_papers_noise_values():
     assert variants["jumble"] == ("--p-jumble", "0.5")
     assert set(variants["all"]) == {"--p-loss", "--noise", "--p-jumble", "0.5"}
     assert variants["cc0"] == ("--comm-channels", "0")
+    assert tuple(variants) == reproduce.FIG14_KEYS
+
+
+def test_fig14_runs_only_the_variants_asked_for(capsys):
+    args = reproduce.parse_args(["fig14", "--env", "pursuit", "--variants", "cc0", "loss"])
+    assert [v.key for v in reproduce.chosen_variants(args)] == ["loss", "cc0"]  # the paper's order
+    assert len(reproduce.chosen_variants(reproduce.parse_args(["fig14", "--env", "pursuit"]))) == 6
+    for bad in (["fig14", "--variants", "drop"], ["fig10", "--variants", "loss"]):
+        with pytest.raises(SystemExit) as exit_info:
+            reproduce.parse_args(bad)
+        assert exit_info.value.code == 2
+    assert "--variants is for fig14" in capsys.readouterr().err
 
 
 def test_probe_on_an_untrained_traffic_run(tmp_path):

@@ -146,7 +146,7 @@ def run_specs(args, variants: list[Variant]) -> list[RunSpec]:
     return specs
 
 
-# --- one run: train, then greedy and sampled eval ---------------------------------------------------------
+# --- one run: train, then greedy and sampled eval ---------------------------------------------
 
 class RunFailed(RuntimeError):
     pass
@@ -178,7 +178,7 @@ def checkpoint_counters(run_dir: Path) -> dict:
 
 
 def train_and_eval(spec: RunSpec, episodes: int, logs: Path) -> dict:
-    """The run's result: its eval json, wall time and env steps (reused when already done)."""
+    """The run's result: its greedy and sampled evals, wall time and env steps (reused when already done)."""
     train_file = spec.run_dir / "train.json"
     log = logs / f"{spec.run_dir.name}.log"
     done_before = (spec.run_dir / "eval.json").is_file() and train_file.is_file()

@@ -124,11 +124,13 @@ class AgentNode:
         return received
 
     def _usable(self, sender: int, arrivals, o: Observation) -> Message | None:
-        for arrival in arrivals:
-            m = self._read(sender, arrival)
-            if self.core.usable(m, o):
-                return m
-        return None
+        """The newest usable message among ``arrivals`` (newest first). Every arrival is read, not
+        only those up to the first usable one: two senders' paths to this node are not ordered, so
+        a bad payload can sit behind a good one, and it must be counted all the same. Reads are
+        cached, so this costs nothing in the usual case, where each arrival was read when it was
+        newest."""
+        messages = [self._read(sender, arrival) for arrival in arrivals]
+        return next((m for m in messages if self.core.usable(m, o)), None)
 
     def _passed(self, sender: int, arrivals, o: Observation) -> bool:
         """The sender's newest message is for step t or later: the t - 1 one is not coming."""

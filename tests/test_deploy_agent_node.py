@@ -47,8 +47,7 @@ def observation_for(node: AgentNode, step: int) -> Observation:
 def test_a_malformed_message_behind_a_good_one_is_counted_once_and_the_good_one_is_used(node):
     """Two senders' paths to a node are not ordered, so a bad payload on a sender's key can come
     before or after that sender's real message; either way it is counted, and only once."""
-    nan = encode_msg(RUN, node.team, Message(1, 0, 2, np.full(node.team.message_dim, np.nan, np.float32), 1))
-    deliver(node, 1, nan)
+    deliver(node, 1, message(node, 1, 2, np.nan))
     deliver(node, 1, message(node, 1, 2, 0.25))  # the good one is the newest
     deliver(node, 2, message(node, 2, 2, 0.5))
     deliver(node, 2, b"\x93not a message")  # the bad one is the newest

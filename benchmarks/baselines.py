@@ -4,8 +4,8 @@
     python benchmarks/baselines.py qmix --env traffic --env-arg step_limit=200 --max-steps 100000 \\
         --seed 1 --out runs/qmix-traffic --set experiment.lr=1e-3
 
-Algorithms: mappo, ippo, qmix, vdn, maddpg, iddpg. Needs the "baselines" extra in a venv of its
-own (benchmarks/baselines/__init__.py says how, and how each environment is adapted);
+Algorithms: mappo, ippo, qmix, vdn, maddpg, iddpg; ``--model gru`` gives each a recurrent layer. Needs the "baselines" extra in a venv of its
+own (a3c2/baselines/__init__.py says how, and how each environment is adapted);
 ``a3c2 plot A3C2_RUN BASELINE_RUN... --out fig.png`` overlays the curves.
 """
 
@@ -40,16 +40,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True, help="run directory to write")
     parser.add_argument("--log-interval", type=float, default=5.0, help="seconds between metrics lines")
+    parser.add_argument("--model", default="mlp", help="mlp, or gru (a recurrent layer before the MLP)")
+    parser.add_argument("--route", default=None,
+                        help="batched (one TorchRL env of B copies; the default where the env has a native core) "
+                             "or pettingzoo (TorchRL's PettingZooWrapper, one copy per env)")
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=V",
                         help="a BenchMARL config field (experiment., algorithm. or model.); repeatable")
     args = parser.parse_args(argv)
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # the baselines package beside this file
-    from baselines.runner import BaselineError, BaselineRun, run_baseline
+    from a3c2.baselines.runner import BaselineError, BaselineRun, run_baseline
 
     run = BaselineRun(algorithm=args.algorithm.lower(), env=args.env, max_steps=args.max_steps, seed=args.seed,
                       out=args.out, env_kwargs=_pairs(args.env_arg, "--env-arg"),
-                      log_interval=args.log_interval, overrides=_pairs(args.set, "--set"))
+                      log_interval=args.log_interval, overrides=_pairs(args.set, "--set"),
+                      model=args.model, route=args.route)
     try:
         line = run_baseline(run)
     except BaselineError as e:

@@ -5,7 +5,7 @@ A3C (CC = 0), every algorithm with the same env-step budget and seeds.
     python benchmarks/fig12.py --seeds 2 --jobs 2 --out runs/fig12
     python benchmarks/fig12.py --envs hidden-reward --algorithms mappo a3c2 --seeds 1 --budget 20000 --out /tmp/f12
 
-Run it in the venv with the "baselines" extra (benchmarks/baselines/__init__.py): the baselines
+Run it in the venv with the "baselines" extra (a3c2/baselines/__init__.py): the baselines
 run through ``benchmarks/baselines.py`` and A3C2 through ``a3c2 train`` in that venv's Python.
 
 - **Budget** (``BUDGETS``, or ``--budget`` for all): BenchMARL steps our envs through TorchRL's

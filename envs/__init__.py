@@ -21,7 +21,8 @@ from envs.imported import EnvSpecError
 from envs.registry import ENTRIES, MPE2, NATIVE, UnknownEnvError, entry
 from envs.vector import NativeVecEnv, ParallelVecEnv, VecEnv, VecStep
 
-__all__ = ["make", "make_vec", "names", "EnvSpecError", "UnknownEnvError", "VecEnv", "VecStep"]
+__all__ = ["make", "make_vec", "native_core", "has_native_core", "names", "EnvSpecError", "UnknownEnvError",
+           "VecEnv", "VecStep"]
 
 
 def names() -> list[str]:
@@ -64,3 +65,20 @@ def make_vec(name: str, num_envs: int, seed: int | None = None, backend: str | N
         return NativeVecEnv(core, seed=seed)
     cls = e.load_mpe2()
     return ParallelVecEnv(lambda: cls(**kwargs), num_envs, seed=seed, name=name)
+
+
+def native_core(name: str, num_envs: int, **kwargs):
+    """The native ``BatchedCore`` of ``num_envs`` copies (for adapters that batch it themselves,
+    such as the TorchRL env of the baselines); ValueError where ``name`` has none for these arguments."""
+    if imported.is_import_path(name):
+        raise ValueError(f"{name}: an environment named by import path has no native core")
+    return _core(entry(name), NATIVE, num_envs, kwargs)
+
+
+def has_native_core(name: str, kwargs: dict | None = None) -> bool:
+    """Whether ``native_core(name, ...)`` builds with these arguments."""
+    try:
+        native_core(name, 1, **(kwargs or {}))
+    except (ValueError, UnsupportedArguments):
+        return False
+    return True

@@ -6,11 +6,13 @@ copy, as a3c2 counts), the agent steps, the episodes the training envs finished
 (``A3C2EnvTask.sink``) and the mean of each BenchMARL training loss since the previous batch as
 ``benchmarl/<group>/<key>``. Once ``log_interval`` seconds have passed, ``RunLog`` writes the
 line, so a baseline's lines have exactly the keys and meaning of an A3C2 run's. ``finish``
-writes the last line.
+writes the last line, and timing.json: the run's wall time split between collecting batches and
+training on them (BenchMARL alternates the two).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from pathlib import Path
@@ -38,13 +40,22 @@ class MetricsWriter(Callback):
         self._last_t = time.monotonic()
         self._lines = 0
         self._losses: dict[str, list[float]] = {}
+        self._started = self._mark = time.monotonic()
+        self._spent = {"collect_s": 0.0, "train_s": 0.0}
+
+    def _lap(self, phase: str) -> None:
+        now = time.monotonic()
+        self._spent[phase] += now - self._mark
+        self._mark = now
 
     def on_batch_collected(self, batch) -> None:
+        self._lap("collect_s")
         self._report()
         if time.monotonic() - self._last_t >= self.log_interval:
             self._flush()
 
     def on_train_end(self, training_td, group: str) -> None:
+        self._lap("train_s")
         for key, value in training_td.items():
             if isinstance(key, str) and (key.startswith("loss") or key == "grad_norm"):
                 self._losses.setdefault(f"benchmarl/{group}/{key}", []).append(float(value.float().mean()))
@@ -57,6 +68,9 @@ class MetricsWriter(Callback):
         if steps or self._log.episodes > episodes_before or not self._lines:
             self._flush()
         self._log.close()
+        wall = time.monotonic() - self._started
+        timing = {**self._spent, "wall_s": wall, "env_steps": self._log.env_steps}
+        (self.out_dir / "timing.json").write_text(json.dumps(timing, indent=2))
         return self._log.last_line
 
     def _report(self) -> int:

@@ -1,14 +1,20 @@
-"""Our environments as a BenchMARL task: a ``TaskClass`` whose env is TorchRL's PettingZoo wrapper
-around ``FixedTeamEnv(envs.make(name, **kwargs))``.
+"""Our environments as a BenchMARL task (a ``TaskClass``), by one of two routes:
+
+- ``"batched"`` (the default for every env with a native core: the four POC envs and the native
+  MPE ports): ``BatchedCoreEnv`` (batched_env.py), a TorchRL env with ``batch_size=[num_envs]``,
+  so BenchMARL's ``n_envs_per_worker`` copies cost one numpy step, as it runs VMAS;
+- ``"pettingzoo"``: TorchRL's PettingZoo wrapper around ``FixedTeamEnv(envs.make(name, **kwargs))``,
+  one copy per env, which BenchMARL runs ``n_envs_per_worker`` of in a ``SerialEnv``. Any env
+  takes it (the mpe2 backend, ``package.module:factory`` envs); it is what the batched route is
+  tested against, step for step.
 
 BenchMARL's documented route for a new environment is a ``TaskClass`` subclass handed to
-``Experiment`` (built with its config, so no YAML file is needed). The env is not vectorized:
-BenchMARL runs ``n_envs_per_worker`` copies in a TorchRL ``SerialEnv`` in this process, which is
-what lets the copies report finished episodes to ``sink`` directly. The k-th env built for a run
-with seed s is reset first with seed s + k and then continues its own generator, as copy k of
-a3c2's vectorized env does. Agents are grouped by their role (``envs.contract.roles``), as a3c2
-shares networks: hidden-reward has one group "agent", speaker-listener "speaker" and "listener",
-mpe-tag-duel "adversary" and "prey".
+``Experiment`` (built with its config, so no YAML file is needed). Both routes run the copies in
+this process, which lets them report finished episodes to ``sink`` directly. The k-th copy of a
+run with seed s is reset first with seed s + k and then continues its own generator, as copy k
+of a3c2's vectorized env does. Agents are grouped by their role (``envs.contract.roles``), as
+a3c2 shares networks: hidden-reward has one group "agent", speaker-listener "speaker" and
+"listener", mpe-tag-duel "adversary" and "prey".
 """
 
 from __future__ import annotations
@@ -23,7 +29,10 @@ from torchrl.envs import EnvBase, PettingZooWrapper
 import envs
 from envs import contract
 
+from .batched_env import BatchedCoreEnv
 from .fixed_team import EpisodeSink, FixedTeamEnv
+
+ROUTES = ("batched", "pettingzoo")
 
 # Environments whose team changes during an episode: padded to the full team (fixed_team.py).
 VARYING_TEAMS = {"traffic"}
@@ -32,16 +41,24 @@ MAX_EVAL_STEPS = 10_000
 
 
 class A3C2EnvTask(TaskClass):
-    """``name``: an ``envs`` name; ``config``: {"kwargs": its constructor arguments}."""
+    """``name``: an ``envs`` name; ``config``: {"kwargs": its constructor arguments, "route":
+    "batched" (default where the env has a native core) or "pettingzoo"}."""
 
     def __init__(self, name: str, config: dict):
         super().__init__(name, config)
         self.sink = EpisodeSink()
+        self.route = config.get("route") or default_route(name, config.get("kwargs", {}))
+        if self.route not in ROUTES:
+            raise ValueError(f"unknown route {self.route!r}; known: {', '.join(ROUTES)}")
 
     def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None,
                     device) -> Callable[[], EnvBase]:
         kwargs = dict(self.config.get("kwargs", {}))
         pad_team = self.name in VARYING_TEAMS
+        if self.route == "batched":
+            return lambda: BatchedCoreEnv(envs.native_core(self.name, num_envs, **kwargs), pad_team=pad_team,
+                                          continuous_actions=continuous_actions, seed=seed, sink=self.sink,
+                                          device=device)
         copies = itertools.count()
 
         def make() -> EnvBase:
@@ -68,6 +85,7 @@ class A3C2EnvTask(TaskClass):
     def group_map(self, env: EnvBase) -> dict[str, list[str]]:
         return env.group_map
 
+    # BenchMARL reads the specs of one copy: the batched env's without its batch dimension.
     def observation_spec(self, env: EnvBase) -> Composite:
         return _group_entries(env, "observation")
 
@@ -79,10 +97,10 @@ class A3C2EnvTask(TaskClass):
         return None  # episode metrics reach the metrics line through ``sink``, not infos
 
     def state_spec(self, env: EnvBase) -> Composite | None:
-        return Composite({"state": env.observation_spec["state"].clone()})
+        return Composite({"state": env.full_observation_spec_unbatched["state"].clone()})
 
     def action_spec(self, env: EnvBase) -> Composite:
-        return env.full_action_spec
+        return env.full_action_spec_unbatched
 
     @staticmethod
     def env_name() -> str:
@@ -96,11 +114,16 @@ def _role_groups(env) -> dict[str, list[str]]:
     return groups
 
 
+def default_route(name: str, kwargs: dict) -> str:
+    """"batched" where ``name`` builds a native core with these arguments, else "pettingzoo"."""
+    return "batched" if envs.has_native_core(name, kwargs) else "pettingzoo"
+
+
 def _group_entries(env: EnvBase, key: str) -> Composite:
-    """``key`` of every group that has it, each under its group, as the env's spec holds it."""
+    """``key`` of every group that has it, each under its group, as one copy's spec holds it."""
     spec = Composite()
     for group in env.group_map:
-        group_spec = env.observation_spec[group]
+        group_spec = env.full_observation_spec_unbatched[group]
         if key in group_spec.keys():
             spec[group] = Composite({key: group_spec[key].clone()}, shape=group_spec.shape)
     return spec

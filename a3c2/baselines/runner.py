@@ -20,12 +20,13 @@ import torch
 from benchmarl.algorithms import (IddpgConfig, IppoConfig, MaddpgConfig, MappoConfig, QmixConfig,
                                   VdnConfig)
 from benchmarl.experiment import Experiment, ExperimentConfig
+from benchmarl.models.gru import GruConfig
 from benchmarl.models.mlp import MlpConfig
 
 import envs
 
 from .metrics import MetricsWriter
-from .task import VARYING_TEAMS, A3C2EnvTask
+from .task import ROUTES, VARYING_TEAMS, A3C2EnvTask, default_route
 
 ALGORITHMS = {"mappo": MappoConfig, "ippo": IppoConfig, "qmix": QmixConfig, "vdn": VdnConfig,
               "maddpg": MaddpgConfig, "iddpg": IddpgConfig}
@@ -35,18 +36,6 @@ CPU_EXPERIMENT = {
     "parallel_collection": False,  # the env copies step in this process (they report episodes to the sink)
     "prefer_continuous_actions": False,  # our actions are discrete; only MADDPG/IDDPG take the argmax relaxation
     "lr": 5e-4,  # BenchMARL's 5e-5 is tuned for 3M-frame runs
-    # on-policy (MAPPO, IPPO): 1000 frames per batch from 4 env copies, 12 minibatches of 250 (each
-    # frame used 3 times, as in BenchMARL's 45 x 400 of 6000)
-    "on_policy_collected_frames_per_batch": 1000,
-    "on_policy_n_envs_per_worker": 4,
-    "on_policy_n_minibatch_iters": 12,
-    "on_policy_minibatch_size": 250,
-    # off-policy (QMIX, VDN, MADDPG, IDDPG): 600 frames per batch from 4 copies, 100 optimizer steps of
-    # 128 (one step per 6 frames, as in BenchMARL's 1000 per 6000)
-    "off_policy_collected_frames_per_batch": 600,
-    "off_policy_n_envs_per_worker": 4,
-    "off_policy_n_optimizer_steps": 100,
-    "off_policy_train_batch_size": 128,
     "off_policy_memory_size": 100_000,
     # no evaluation rollouts, no loggers, no checkpoints: metrics.jsonl is written by MetricsWriter
     "evaluation": False,
@@ -56,8 +45,38 @@ CPU_EXPERIMENT = {
     "checkpoint_interval": 0,
     "checkpoint_at_end": False,
 }
+# How a batch is collected and learned from, per route. BenchMARL's n_minibatch_iters is a number
+# of epochs: each frame of a batch is used that many times (its default: 45 epochs of 15
+# minibatches of 400 over 6000 frames). An off-policy step samples train_batch_size frames.
+LAYOUTS = {
+    # One copy per env in a SerialEnv (0.3 to 1 ms of TorchRL per copy and step): small batches.
+    "pettingzoo": {
+        # on-policy (MAPPO, IPPO): 1000 frames from 4 copies, 12 epochs of 4 minibatches of 250
+        "on_policy_collected_frames_per_batch": 1000, "on_policy_n_envs_per_worker": 4,
+        "on_policy_n_minibatch_iters": 12, "on_policy_minibatch_size": 250,
+        # off-policy (QMIX, VDN, MADDPG, IDDPG): 600 frames from 4 copies, 100 steps of 128 (each
+        # frame sampled about 21 times)
+        "off_policy_collected_frames_per_batch": 600, "off_policy_n_envs_per_worker": 4,
+        "off_policy_n_optimizer_steps": 100, "off_policy_train_batch_size": 128,
+    },
+    # B copies in one numpy step: collection costs little, and a learner step costs about the same
+    # at 3200 frames as at 250 on a CPU, so the same uses of each frame come in fewer, larger steps.
+    "batched": {
+        # on-policy: 6400 frames from 64 copies, 12 epochs of 2 minibatches of 3200 (each frame used
+        # 12 times, as in the serial layout)
+        "on_policy_collected_frames_per_batch": 6400, "on_policy_n_envs_per_worker": 64,
+        "on_policy_n_minibatch_iters": 12, "on_policy_minibatch_size": 3200,
+        # off-policy: 6400 frames from 64 copies, 133 steps of 1024 (each frame sampled about 21
+        # times, as in the serial layout)
+        "off_policy_collected_frames_per_batch": 6400, "off_policy_n_envs_per_worker": 64,
+        "off_policy_n_optimizer_steps": 133, "off_policy_train_batch_size": 1024,
+    },
+}
 CPU_MODEL = {"num_cells": [64, 64]}
-# Collection (TorchRL's wrapper, about 3 ms a step) dominates and the networks are small: one thread.
+# The recurrent model (the paper's baselines had a recurrent layer): a GRU of 64, then an MLP of 64.
+CPU_GRU = {"hidden_size": 64, "n_layers": 1, "mlp_num_cells": [64]}
+MODELS = {"mlp": (MlpConfig, CPU_MODEL), "gru": (GruConfig, CPU_GRU)}
+# Collection is numpy (batched) or TorchRL's wrapper (serial) and the networks are small: one thread.
 TORCH_THREADS = 1
 VERSIONS = ("benchmarl", "torchrl", "tensordict", "torch", "torchvision", "pettingzoo", "numpy")
 
@@ -82,6 +101,15 @@ class BaselineRun:
     """Seconds between metrics lines."""
     overrides: dict = field(default_factory=dict)
     """{"experiment.lr": 1e-3, "algorithm.entropy_coef": 0.01, "model.num_cells": [128, 128], ...}"""
+    model: str = "mlp"
+    """One of MODELS: "mlp", or "gru" (a recurrent layer before the MLP)."""
+    route: str | None = None
+    """How BenchMARL steps the env (task.py): "batched" (default where the env has a native core)
+    or "pettingzoo"."""
+
+    @property
+    def chosen_route(self) -> str:
+        return self.route or default_route(self.env, self.env_kwargs)
 
 
 def configs(run: BaselineRun):
@@ -90,12 +118,17 @@ def configs(run: BaselineRun):
         raise BaselineError(f"unknown algorithm {run.algorithm!r}; known: {', '.join(ALGORITHMS)}")
     if run.max_steps < 1:
         raise BaselineError(f"--max-steps must be >= 1, got {run.max_steps}")
+    if run.model not in MODELS:
+        raise BaselineError(f"unknown model {run.model!r}; known: {', '.join(MODELS)}")
+    if run.route is not None and run.route not in ROUTES:
+        raise BaselineError(f"unknown route {run.route!r}; known: {', '.join(ROUTES)}")
     experiment = ExperimentConfig.get_from_yaml()
     algorithm = ALGORITHMS[run.algorithm].get_from_yaml()
-    model = MlpConfig.get_from_yaml()
+    model_class, model_values = MODELS[run.model]
+    model = model_class.get_from_yaml()
     sections = {"experiment": experiment, "algorithm": algorithm, "model": model}
-    _assign(experiment, CPU_EXPERIMENT, "experiment")
-    _assign(model, CPU_MODEL, "model")
+    _assign(experiment, CPU_EXPERIMENT | LAYOUTS[run.chosen_route], "experiment")
+    _assign(model, model_values, "model")
     for key, value in run.overrides.items():
         section, _, name = key.partition(".")
         if section not in sections or not name:
@@ -131,7 +164,7 @@ def config_json(run: BaselineRun, experiment, algorithm, model, continuous_actio
     experiment_config = _plain(experiment)
     experiment_config["save_folder"] = "OUT/benchmarl"  # BenchMARL's config.pkl; the path is the run's own
     return {
-        "preset": f"benchmarl-{run.algorithm}",
+        "preset": f"benchmarl-{run.algorithm}" + ("" if run.model == "mlp" else f"-{run.model}"),
         "env": {"name": run.env, "kwargs": run.env_kwargs},
         "train": {"seed": run.seed, "max_steps": run.max_steps, "log_interval": run.log_interval},
         "benchmarl": {
@@ -142,6 +175,7 @@ def config_json(run: BaselineRun, experiment, algorithm, model, continuous_actio
             "model_config": _plain(model),
             "continuous_actions": continuous_actions,
             "pad_team": run.env in VARYING_TEAMS,
+            "route": run.chosen_route,
             "overrides": run.overrides,
             "torch_threads": TORCH_THREADS,
         },
@@ -160,7 +194,7 @@ def run_baseline(run: BaselineRun) -> dict:
     if run.env not in envs.names():
         raise BaselineError(f"unknown environment {run.env!r}; known: {', '.join(envs.names())}")
     (run.out / "benchmarl").mkdir(parents=True, exist_ok=True)
-    task = A3C2EnvTask(run.env, {"kwargs": dict(run.env_kwargs)})
+    task = A3C2EnvTask(run.env, {"kwargs": dict(run.env_kwargs), "route": run.chosen_route})
     writer = MetricsWriter(run.out, run.log_interval)
     experiment = Experiment(task=task, algorithm_config=algorithm_cfg, model_config=model_cfg,
                             seed=run.seed, config=experiment_cfg, callbacks=[writer])

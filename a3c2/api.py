@@ -13,6 +13,7 @@ from a3c2.config import Config, ConfigError, channel_overrides, config_from_pres
 from a3c2.evaluation import evaluate as _evaluate
 from a3c2.cli.local_training import prepare_run_dir, run_in_process
 from a3c2.team_builder import EnvShape
+from a3c2.teams import warn_about_teams
 from a3c2.team_policy import TeamPolicy
 from a3c2.run_dir import load_run, require_new
 from a3c2.trained_team import team_from_run
@@ -39,14 +40,17 @@ def make_config(env=None, preset: str | None = None, env_kwargs: dict | None = N
     """The checked config of a run: the preset's values (``a3c2 presets``), or the generic row of
     presets.toml for ``env`` without a preset, on ``env`` where given, with ``env_kwargs`` for its
     factory and any config field by name on top (``comm_channels=0``, ``max_steps=...``,
-    ``lr=...``, ``p_loss=...``: the fields of ``a3c2.config``). The environment is built and
-    checked once; a bad one is an ``envs.EnvSpecError``, a bad value a ``ConfigError``."""
+    ``lr=...``, ``p_loss=...``, ``teams={"good": ["alice_0", "bob_0"]}``: the fields of
+    ``a3c2.config``). The environment is built and checked once; a bad one is an
+    ``envs.EnvSpecError``, a bad value a ``ConfigError``; what to know about its teams is printed
+    on stderr (``a3c2.teams.warn_about_teams``)."""
     cfg = config_from_preset(preset, paper=paper, env=None if env is None else env_path(env))
     cfg.env.kwargs.update(env_kwargs or {})
     for name, value in fields.items():  # every config field by its own name: comm_channels, lr, ...
         set_field(cfg, f"{section_of(name)}.{name}", value)
     cfg.check()
     EnvShape.probe(cfg)
+    warn_about_teams(cfg)
     return cfg
 
 

@@ -112,9 +112,14 @@ def silent_draws(num_envs: int, num_agents: int) -> ChannelDraws:
 
 
 class Channel:
-    """The differentiable mapping from sent messages to received inputs, for J agents."""
+    """The differentiable mapping from sent messages to received inputs, for J agents.
 
-    def __init__(self, cfg: ChannelConfig, num_agents: int, cc: int, graph_roles: int = 0):
+    ``teams`` (the team of each agent, ``a3c2/teams.py``): a message reaches a receiver outside
+    its sender's team detached, the same numbers without a gradient, so only teammates' losses
+    train a sender's communication network. None: one team."""
+
+    def __init__(self, cfg: ChannelConfig, num_agents: int, cc: int, graph_roles: int = 0,
+                 teams: tuple[int, ...] | None = None):
         self.cfg, self.num_agents, self.cc = cfg, num_agents, cc
         self.rc_dim = rc_dim(cfg, num_agents, cc, graph_roles)
         self._role_ids = torch.arange(1, graph_roles + 1)[:, None]  # [R, 1], matched against roles
@@ -130,6 +135,11 @@ class Channel:
         to_k = np.full((num_agents, num_agents), num_agents - 1, dtype=np.int64)
         to_k[np.arange(num_agents)[:, None], others] = np.arange(num_agents - 1)
         self._to_k = torch.from_numpy(to_k)
+        self._credited = self._credited_slots = None  # [Jr, Js, 1], [Jr, J-1, 1]: teammates
+        if teams is not None and len(set(teams)) > 1:
+            index = torch.as_tensor(teams)
+            same = (index[:, None] == index[None, :]).unsqueeze(-1)
+            self._credited, self._credited_slots = same, same[self._rows, self._slots]
 
     def receive(self, sent: torch.Tensor, delivered: torch.Tensor, noise: torch.Tensor | None = None,
                 jumbled: torch.Tensor | None = None, roles: torch.Tensor | None = None) -> torch.Tensor:
@@ -143,7 +153,7 @@ class Channel:
             return sent.new_zeros(*delivered.shape[:-1], 0)
         if self.cfg.receive == "slots" and jumbled is None and not self.cfg.per_receiver:
             return self._slots_of_senders(sent, delivered, noise)
-        msgs = self._as_received(sent)  # [..., Jr, Js, CC]
+        msgs = self._credit_teammates(self._as_received(sent), self._credited)  # [..., Jr, Js, CC]
         if noise is not None:
             msgs = msgs + noise
         d = delivered.unsqueeze(-1)
@@ -172,12 +182,22 @@ class Channel:
         d = delivered.flatten(-2).index_select(-1, self._flat_pairs).view(*delivered.shape[:-2], j, j - 1, 1)
         # [..., Jr, J-1, CC]: slot k of r holds sender others[r, k]
         msgs = sent.index_select(-2, self._flat_slots).view(*sent.shape[:-2], j, j - 1, sent.shape[-1])
+        msgs = self._credit_teammates(msgs, self._credited_slots)
         if noise is not None:
             msgs = msgs + noise[..., self._rows, self._slots, :]
         content = msgs * d
         if self.cfg.rc_initial:
             content = content + (1.0 - d) * self.cfg.rc_initial
         return content.flatten(-2)
+
+    @staticmethod
+    def _credit_teammates(msgs: torch.Tensor, credited: torch.Tensor | None) -> torch.Tensor:
+        """``msgs`` [..., Jr, Js or J-1, CC] as received, detached where the receiver is not the
+        sender's teammate. Before noise, jumble and aggregation, so a sum that mixes teams passes
+        a gradient to the teammates' messages only."""
+        if credited is None or not msgs.requires_grad:
+            return msgs
+        return torch.where(credited, msgs, msgs.detach())
 
     def receive_draws(self, sent: torch.Tensor, draws: ChannelDraws) -> torch.Tensor:
         """``receive`` for one step's numpy draws (acting: the rollout, deployment, a policy)."""

@@ -8,11 +8,14 @@ import dataclasses
 import functools
 import inspect
 import json
+import re
 import tomllib
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
+
+from envs.contract import agent_kind
 
 
 class ConfigError(ValueError):
@@ -23,6 +26,69 @@ def flag(name: str | None, default, milliseconds: bool = False):
     """A field whose command-line flag is not ``--field-name`` (a boolean's ``--on/--off`` pair),
     or None for a field that is no flag; ``milliseconds``: the flag takes them, the field holds seconds."""
     return field(default=default, metadata={"flag": name, "milliseconds": milliseconds})
+
+
+_NAME = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def team_table(specs) -> dict[str, list[str]]:
+    """Teams as the config holds them, {name: [agent names]}, from ``--team`` values ("a,b" or
+    "NAME=a,b") or lists of names. Unnamed, a team is its one agent's name, else its agents' shared
+    kind (agent_0,agent_1 -> agent), else their names joined by "-" (in a name's characters)."""
+    table: dict[str, list[str]] = {}
+    for spec in specs:
+        name, members = _team_spec(spec)
+        if not members or not all(members):
+            raise ConfigError(f"--team needs agent names separated by commas, got {spec!r}")
+        if name is None:
+            name = _team_name(members)
+            name = name if name not in table else _joined(members)
+        elif not _NAME.fullmatch(name):
+            raise ConfigError(f"--team {spec!r}: a team's name takes letters, digits, '_' and '-'")
+        if name in table:
+            raise ConfigError(f"--team {spec!r}: there is already a team named {name!r}")
+        table[name] = members
+    return table
+
+
+def checked_teams(teams) -> dict[str, list[str]]:
+    """``teams`` as {name: [agent names]} (a list is read as ``team_table`` reads it), each agent in
+    one team at most; which names the env has is checked where the env is built (a3c2/teams.py)."""
+    if not isinstance(teams, dict):
+        teams = team_table(teams)
+    table = {}
+    for name, members in teams.items():
+        if not isinstance(name, str) or not _NAME.fullmatch(name):
+            raise ConfigError(f"team name {name!r}: a team's name takes letters, digits, '_' and '-'")
+        if isinstance(members, str) or not members or not all(isinstance(a, str) and a for a in members):
+            raise ConfigError(f"team {name!r} must list agent names, got {members!r}")
+        table[name] = list(members)
+    named = [a for members in table.values() for a in members]
+    if twice := sorted({a for a in named if named.count(a) > 1}):
+        raise ConfigError(f"--team: {', '.join(twice)} in two teams; an agent is in one team at most")
+    return table
+
+
+def _team_spec(spec) -> tuple[str | None, list[str]]:
+    if not isinstance(spec, str):
+        return None, [str(a).strip() for a in spec]
+    name, sep, rest = spec.partition("=")
+    return (name.strip(), _names(rest)) if sep else (None, _names(spec))
+
+
+def _names(text: str) -> list[str]:
+    return [a.strip() for a in text.split(",")]
+
+
+def _team_name(members: list[str]) -> str:
+    kinds = {agent_kind(a) for a in members}
+    if len(members) == 1:
+        return _joined(members)
+    return kinds.pop() if len(kinds) == 1 else _joined(members)
+
+
+def _joined(members: list[str]) -> str:
+    return "-".join(re.sub(r"[^A-Za-z0-9_-]", "_", a) for a in members)
 
 
 @dataclass
@@ -79,6 +145,11 @@ class ChannelConfig:
     """slot (the paper's): a coin per delivered slot; receiver: one coin per receiver for all its slots"""
     rc_initial: float = 0.0
     """value of every entry of a message that was not received"""
+    teams: dict[str, list[str]] = field(default_factory=dict, metadata={"flag": "--team", "repeat": team_table})
+    """agents a,b form one team (repeatable; NAME=a,b names it): only a sender's teammates' losses
+    train its communication network, although others may hear it (topology says who). An agent in
+    no team is a team of its own. None given: the env's teams, else one team (an imported env: by
+    agent-name prefix, adversary_0 | agent_0, agent_1)"""
 
 
 @dataclass
@@ -163,6 +234,7 @@ class Config:
             raise ConfigError("per-receiver messages need receive=slots")
         if c.receive == "roles" and c.topology != "local":
             raise ConfigError("receive=roles needs topology=local: the roles come from the environment's graph")
+        c.teams = checked_teams(c.teams)
         if not 0.0 <= t.gamma <= 1.0:
             raise ConfigError(f"gamma must be in [0, 1], got {t.gamma}")
         for name in ("lr", "t_max", "workers", "envs_per_worker", "max_steps"):
@@ -263,7 +335,9 @@ def check_types(obj, where: str = "") -> None:
 
 
 def _of_type(value, want: type) -> bool:
-    """An int passes for a float, and a whole float for an int (2e6, as code or TOML may write it)."""
+    """An int passes for a float, and a whole float for an int (2e6, as code or TOML may write it);
+    a generic (``dict[str, list[str]]``) is checked for its container, ``check()`` does the rest."""
+    want = typing.get_origin(want) or want
     if isinstance(value, bool) or want is bool:
         return isinstance(value, bool) and want is bool
     if want in (int, float) and isinstance(value, (int, float)):

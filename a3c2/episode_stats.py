@@ -11,7 +11,10 @@ from typing import Iterable
 import numpy as np
 
 # Fields of an episode record that are not environment metrics.
-_NOT_METRICS = {"env", "return", "length"}
+_NOT_METRICS = {"env", "return", "length", "agent_returns"}
+# The record's fields that hold a part of the return (``with_part_returns``); a metrics line
+# reports their mean as "<field>_mean", a summary their mean and std too.
+PART = "return/"
 
 
 @dataclass
@@ -63,8 +66,25 @@ class EpisodeStats:
         out = {"episodes_in_interval": self.count, "return_mean": self.return_mean,
                "return_std": math.sqrt(max(self.return_m2, 0.0) / self.count), "length_mean": self.length_sum / self.count}
         for key in self.metric_sums:
-            out[f"env/{key}"] = self.metric_sums[key] / self.metric_counts[key]
+            name = f"{key}_mean" if key.startswith(PART) else f"env/{key}"
+            out[name] = self.metric_sums[key] / self.metric_counts[key]
         return out
+
+
+def with_part_returns(records: list[dict], parts: dict[str, tuple[int, ...]], shared_reward: bool) -> list[dict]:
+    """Each record with its return split into ``parts`` ({"team/<name>": agent indices, ...}, from
+    ``a3c2.teams.return_parts``) as "return/<part>": the sum of the part's agents' own returns; in a
+    shared-reward env, where every agent gets the one team reward, the episode's return itself (that
+    reward counted once, as "return" counts it). ``return`` itself is left as it was."""
+    if not parts:
+        return records
+    out = []
+    for r in records:
+        own = r.get("agent_returns") or []
+        split = {f"{PART}{name}": float(r["return"]) if shared_reward else math.fsum(own[j] for j in agents)
+                 for name, agents in parts.items()}
+        out.append({**r, **split})
+    return out
 
 
 def mean_metrics(records: list[dict]) -> dict:
@@ -86,12 +106,23 @@ def equal_share(batches: Iterable[list[dict]], num_envs: int, episodes: int) -> 
     return [ep for b in range(num_envs) for ep in done[b]][:episodes]
 
 
+def part_summary(finished: list[dict]) -> dict:
+    """Mean and std of each part of the return (``with_part_returns``): "return/team/<name>_mean", ..."""
+    keys = [k for k in finished[0] if k.startswith(PART)] if finished else []
+    out = {}
+    for key in keys:
+        values = np.array([ep[key] for ep in finished], np.float64)
+        out[f"{key}_mean"], out[f"{key}_std"] = float(values.mean()), float(values.std())
+    return out
+
+
 def summary(env: str, policy: str, finished: list[dict], **extra) -> dict:
-    """Mean/std return and mean length of finished episodes, then ``extra``, then env metrics."""
+    """Mean/std return and mean length of finished episodes, the parts of the return, then
+    ``extra``, then env metrics."""
     returns = np.array([ep["return"] for ep in finished])
     return {
         "env": env, "episodes": len(finished), "policy": policy,
         "return_mean": float(returns.mean()), "return_std": float(returns.std()),
         "length_mean": float(np.mean([ep["length"] for ep in finished])),
-        **extra, **mean_metrics(finished),
+        **part_summary(finished), **extra, **mean_metrics(finished),
     }

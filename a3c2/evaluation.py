@@ -7,7 +7,7 @@ from contextlib import closing
 
 import envs
 from a3c2.config import FAULTS, Config
-from a3c2.episode_stats import equal_share, summary
+from a3c2.episode_stats import PART, equal_share, summary
 from a3c2.rollout import RolloutCollector
 from a3c2.team import Team
 
@@ -34,7 +34,12 @@ def evaluate(cfg: Config, team: Team, episodes: int, seed: int, greedy: bool, nu
 
 
 def result_lines(result: dict) -> list[str]:
-    """The lines ``a3c2 eval`` and ``a3c2 bounds`` print for one result: return, length, metrics."""
+    """The lines ``a3c2 eval`` and ``a3c2 bounds`` print for one result: return, length, the return
+    of each team and group, metrics."""
     lines = [f"{result['env']}: {result['episodes']} episodes ({result['policy']}), "
              f"return {result['return_mean']:.3f} +- {result['return_std']:.3f}, length {result['length_mean']:.1f}"]
+    for key, value in result.items():
+        if key.startswith(PART) and key.endswith("_mean"):
+            part = key[len(PART):-len("_mean")]
+            lines.append(f"  {part.replace('/', ' ', 1)} return: {value:.3f} +- {result[key[:-5] + '_std']:.3f}")
     return lines + [f"  {key[4:]}: {value:.4f}" for key, value in result.items() if key.startswith("env/")]

@@ -10,7 +10,8 @@ from typing import Callable
 import numpy as np
 
 import envs
-from a3c2.episode_stats import equal_share, summary
+from a3c2.episode_stats import equal_share, summary, with_part_returns
+from a3c2.teams import resolve_teams, return_parts
 from envs.oracles import oracle_for
 from envs.scripted_teams import SCRIPTED_TEAMS
 
@@ -49,8 +50,9 @@ def scripted_policy(vec: envs.VecEnv) -> Policy:
 
 
 def policy_episodes(name: str, policy: str, episodes: int, seed: int = 0, num_envs: int = 16,
-                    backend: str | None = None, **kwargs) -> list[dict]:
-    """``episodes`` episode records of one of POLICIES on env ``name``.
+                    backend: str | None = None, teams: dict | None = None, **kwargs) -> list[dict]:
+    """``episodes`` episode records of one of POLICIES on env ``name``, each with its return per team
+    and per group (``teams``: as ``--team`` sets them; None: the env's, ``a3c2/teams.py``).
 
     The vector is seeded with ``seed`` (copy b with seed + b), the random policy's generator too.
     """
@@ -62,13 +64,15 @@ def policy_episodes(name: str, policy: str, episodes: int, seed: int = 0, num_en
             act = random_policy(vec, seed)
         else:
             act = oracle_policy(vec) if policy == "oracle" else scripted_policy(vec)
+        parts = return_parts(resolve_teams(teams or {}, vec.agent_names, vec.teams, vec.teams_source), vec.roles)
         vec.reset()
-        steps = (vec.step(act(vec)).episodes for _ in itertools.count())
+        steps = (with_part_returns(vec.step(act(vec)).episodes, parts, vec.shared_reward) for _ in itertools.count())
         return equal_share(steps, vec.num_envs, episodes)
 
 
 def measure(name: str, policy: str, episodes: int, seed: int = 0, num_envs: int = 16,
-            backend: str | None = None, **kwargs) -> dict:
-    """Mean/std return, mean length and env metrics of ``policy`` over ``episodes`` episodes."""
-    finished = policy_episodes(name, policy, episodes, seed, num_envs, backend, **kwargs)
+            backend: str | None = None, teams: dict | None = None, **kwargs) -> dict:
+    """Mean/std return (and per team and group), mean length and env metrics of ``policy`` over
+    ``episodes`` episodes."""
+    finished = policy_episodes(name, policy, episodes, seed, num_envs, backend, teams, **kwargs)
     return summary(name, policy, finished)

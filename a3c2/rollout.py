@@ -10,7 +10,9 @@ import torch
 
 from a3c2.channel import Channel, ChannelDraws, draw, silent_draws
 from a3c2.config import Config
+from a3c2.episode_stats import with_part_returns
 from a3c2.team import Team
+from a3c2.teams import return_parts, teams_of
 
 
 @dataclass
@@ -67,7 +69,9 @@ class RolloutCollector:
     def __init__(self, cfg: Config, team: Team, vec, seed: int, greedy: bool = False):
         self.cfg, self.team, self.vec, self.greedy = cfg, team, vec, greedy
         self.cc = cfg.model.comm_channels
-        self.channel = Channel(cfg.channel, vec.num_agents, self.cc, vec.graph_roles)
+        teams = teams_of(cfg, vec)
+        self.channel = Channel(cfg.channel, vec.num_agents, self.cc, vec.graph_roles, teams.index)
+        self.return_parts = return_parts(teams, vec.roles)
         self.rng = np.random.default_rng(seed)
         self.gen = torch.Generator().manual_seed(seed)
         self.centralized = cfg.model.centralized_critic
@@ -137,7 +141,7 @@ class RolloutCollector:
                 self.hidden = h
                 self.keep = (self.alive & step.alive & ~step.done[:, None]).astype(np.float32)
             self.obs, self.alive = step.obs, step.alive
-            episodes += step.episodes
+            episodes += with_part_returns(step.episodes, self.return_parts, vec.shared_reward)
         obs_buf[t_max] = self.obs
         critic_buf[t_max] = self._critic_input(self.obs)
 

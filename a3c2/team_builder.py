@@ -11,6 +11,7 @@ import envs
 from a3c2.channel import Channel
 from a3c2.config import Config, ConfigError
 from a3c2.team import Team, group_specs
+from a3c2.teams import Teams, resolve_teams
 
 
 @dataclass(frozen=True)
@@ -24,11 +25,20 @@ class EnvShape:
     roles: tuple[str, ...]
     state_dim: int
     graph_roles: int = 0  # neighbour roles the env's graph names (receive=roles has one slot each)
+    agent_names: tuple[str, ...] = ()
+    env_teams: tuple[tuple[str, tuple[str, ...]], ...] = ()  # the env's teams() as (name, agents); () none
+    teams_source: str = ""  # where env_teams come from (envs/contract.py)
 
     @classmethod
     def of(cls, vec) -> "EnvShape":
+        teams = tuple((name, tuple(agents)) for name, agents in (vec.teams or {}).items())
         return cls(vec.name, vec.num_agents, tuple(vec.obs_dims), tuple(vec.num_actions), tuple(vec.roles),
-                   int(vec.state_dim), int(vec.graph_roles))
+                   int(vec.state_dim), int(vec.graph_roles), tuple(vec.agent_names), teams, vec.teams_source)
+
+    def teams(self, cfg: Config) -> Teams:
+        """The run's teams on this env (``a3c2/teams.py``): ``--team``, else the env's, else one."""
+        names = self.agent_names or tuple(f"agent_{j}" for j in range(self.num_agents))
+        return resolve_teams(cfg.channel.teams, names, {n: list(a) for n, a in self.env_teams}, self.teams_source)
 
     @classmethod
     def probe(cls, cfg: Config) -> "EnvShape":
@@ -38,6 +48,7 @@ class EnvShape:
         if cfg.channel.receive == "roles" and cfg.model.comm_channels and not shape.graph_roles:
             raise ConfigError(f"--receive roles needs an environment whose graph names neighbour roles "
                               f"(traffic); {shape.name} names none")
+        shape.teams(cfg)  # a --team naming an agent the env lacks is the user's error, found here
         return shape
 
 
@@ -52,4 +63,6 @@ def build_team(cfg: Config, shape: EnvShape, seed: int | None = None) -> Team:
 
 
 def build_channel(cfg: Config, shape: EnvShape) -> Channel:
-    return Channel(cfg.channel, shape.num_agents, cfg.model.comm_channels, shape.graph_roles)
+    """The channel the loss differentiates through: credit stops at the team's edge."""
+    return Channel(cfg.channel, shape.num_agents, cfg.model.comm_channels, shape.graph_roles,
+                   shape.teams(cfg).index)

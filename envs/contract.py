@@ -10,6 +10,7 @@ read them only through the functions here, so an environment means the same to a
 | ``has_graph`` and ``communication_graph()`` | who hears whom at the current step (receiver -> senders) | everyone hears everyone |
 | ``graph_roles`` and ``communication_roles()`` | the graph names each neighbour's role, 0..R-1 | no roles |
 | ``shared_reward`` | every agent gets the same team reward, counted once in a return | rewards are summed |
+| ``teams()`` | {team name: [agent names]}: who shares credit through the channel; an agent in none is a team of its own | one team (``envs/imported.py``: by agent-name prefix) |
 | ``state()`` | the global state, for a centralized critic | no state (size 0) |
 | ``episode_metrics()`` | numbers describing the episode that just ended | none |
 
@@ -18,6 +19,7 @@ The native cores' ``CoreParallelEnv`` (``envs/core.py``) has them all.
 
 from __future__ import annotations
 
+import re
 from typing import Protocol
 
 import numpy as np
@@ -32,6 +34,7 @@ class A3C2ParallelEnv(Protocol):
     shared_reward: bool
 
     def communication_graph(self) -> dict[str, list[str]]: ...
+    def teams(self) -> dict[str, list[str]]: ...
     def communication_roles(self) -> dict[str, dict[str, int]]: ...
     def state(self) -> np.ndarray: ...
     def episode_metrics(self) -> dict: ...
@@ -51,6 +54,29 @@ def graph_roles(env) -> int:
 
 def shared_reward(env) -> bool:
     return bool(getattr(env, "shared_reward", False))
+
+
+def agent_kind(agent: str) -> str:
+    """An agent's name without its index ("archer_0" -> "archer"), in the characters a parameter
+    group's or a team's name may hold."""
+    kind = re.sub(r"[^A-Za-z0-9_-]", "_", re.sub(r"[_-]?[0-9]+$", "", agent))
+    return kind or "agent"
+
+
+DECLARED = "declared by the env"
+
+
+def teams(env) -> dict[str, list[str]] | None:
+    """The teams the env declares (``teams()``: {name: [agent names]}), None where it declares none."""
+    own = getattr(env, "teams", None)
+    declared = own() if callable(own) else None
+    return None if declared is None else {str(name): list(members) for name, members in declared.items()}
+
+
+def teams_source(env) -> str:
+    """Where ``teams(env)`` comes from, as the warnings name it: the env itself unless a wrapper
+    says it derived them (``teams_source``)."""
+    return str(getattr(env, "teams_source", DECLARED))
 
 
 def state_dim(env) -> int:

@@ -96,6 +96,11 @@ class BatchedCore:
         hears the sender (bool, or the sender's role 1..R where ``graph_roles``); None = everyone."""
         return None
 
+    def teams(self) -> dict[str, list[str]] | None:
+        """{team name: [agent names]} where some agents are opponents of others (only a sender's
+        teammates' losses train its messages); None: all agents are one team."""
+        return None
+
     def copied(self) -> "BatchedCore":
         """A copy whose state arrays are its own, so stepping either leaves the other as it was
         (for look-ahead and for pictures of a step); other attributes, generators included, are shared."""
@@ -187,6 +192,9 @@ class CoreParallelEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         return self.core.state()[0].copy()
+
+    def teams(self) -> dict[str, list[str]] | None:
+        return self.core.teams()
 
     def episode_metrics(self) -> dict:
         """The current episode's metrics (the one just finished, after its last step)."""

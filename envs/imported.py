@@ -9,9 +9,10 @@ generic vectorized form (it steps the copies one by one in Python).
 What A3C2 takes: ``Box`` observations of any shape (flattened to one vector per agent) and
 ``Discrete`` actions; agents may join and leave during an episode (PettingZoo's ``agents``);
 an optional ``communication_graph()`` (receiver -> the senders it hears) restricts hearing under
-``--topology local``; an optional ``state()`` serves ``--centralized-critic``. Agents whose
-spaces differ get their own parameter groups (``ImportedParallelEnv.roles``). Continuous actions
-are not supported.
+``--topology local``; an optional ``state()`` serves ``--centralized-critic``; an optional
+``teams()`` ({name: [agent names]}) says who shares credit through the channel, else the teams are
+the agents' names without their index (``ImportedParallelEnv.teams``). Agents whose spaces differ
+get their own parameter groups (``ImportedParallelEnv.roles``). Continuous actions are not supported.
 
 A name that cannot be imported, is not callable, does not return a ParallelEnv or returns one
 with spaces A3C2 cannot train on is an ``EnvSpecError`` with a one-line message.
@@ -21,13 +22,13 @@ from __future__ import annotations
 
 import importlib
 import os
-import re
 import sys
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 
+from envs import contract
 from envs.registry import UnknownEnvError
 from envs.vector import ParallelVecEnv
 
@@ -137,10 +138,8 @@ def check(env: "ImportedParallelEnv") -> None:
                                f"{before[a][0].shape} has {want}")
 
 
-def _kind(agent: str) -> str:
-    """An agent's name without its index, in the characters a parameter group's name may hold."""
-    kind = re.sub(r"[^A-Za-z0-9_-]", "_", re.sub(r"[_-]?[0-9]+$", "", agent))
-    return kind or "agent"
+# What the warnings say of teams found by ``ImportedParallelEnv.teams`` rather than declared.
+BY_PREFIX = "by agent-name prefix"
 
 
 class ImportedParallelEnv(ParallelEnv):
@@ -188,13 +187,30 @@ class ImportedParallelEnv(ParallelEnv):
         own = getattr(self.env, "roles", None)
         if own is not None:
             return tuple(own)
-        kinds = [(_kind(a), tuple(self.env.observation_space(a).shape), int(self.env.action_space(a).n))
+        kinds = [(contract.agent_kind(a), tuple(self.env.observation_space(a).shape), int(self.env.action_space(a).n))
                  for a in self.possible_agents]
         spaces_of: dict[str, set] = {}
         for kind, shape, n in kinds:
             spaces_of.setdefault(kind, set()).add((shape, n))
         return tuple(kind if len(spaces_of[kind]) == 1 else f"{kind}_obs{'x'.join(map(str, shape)) or '1'}_act{n}"
                      for kind, shape, n in kinds)
+
+    def teams(self) -> dict[str, list[str]]:
+        """The env's own ``teams()`` if it has one, else one team per agent kind (its name without
+        the index: mpe2 simple_adversary's adversary_0 | agent_0, agent_1). An unknown env may be
+        mixed-motive, and a team that spans opponents trains each side's messages on the other's
+        loss; a split team only stops teammates of different kinds from crediting each other."""
+        own = getattr(self.env, "teams", None)
+        if callable(own):
+            return own()
+        teams: dict[str, list[str]] = {}
+        for agent in self.possible_agents:
+            teams.setdefault(contract.agent_kind(agent), []).append(agent)
+        return teams
+
+    @property
+    def teams_source(self) -> str:
+        return contract.DECLARED if callable(getattr(self.env, "teams", None)) else BY_PREFIX
 
     @property
     def has_graph(self) -> bool:

@@ -45,6 +45,11 @@ class TagDuelCore(TagCore):
     def agent_names(self) -> list[str]:
         return [f"adversary_{j}" for j in range(self.K)] + ["agent_0"]
 
+    def teams(self) -> dict[str, list[str]]:
+        # The prey is the predators' opponent: its loss must not teach them what to say.
+        names = self.agent_names
+        return {"adversary": names[: self.K], "prey": names[self.K:]}
+
     def _start_episodes(self, idx):
         super()._start_episodes(idx)
         self._prey_return[idx] = 0.0

@@ -53,6 +53,8 @@ class VecEnv:
     graph_roles: int  # R > 0 where the graph names neighbour roles
     shared_reward: bool  # the episode return counts a team reward once, not once per agent
     agent_names: list[str]
+    teams: dict[str, list[str]] | None  # the env's teams (envs/contract.py), None: it declares none
+    teams_source: str  # who made ``teams``: the env, or a rule of the wrapper (envs/imported.py)
 
     @property
     def obs_dim(self) -> int:
@@ -72,16 +74,21 @@ class VecEnv:
 
 
 class EpisodeBook:
-    """Running team return and length of every copy; emits a record when an episode ends."""
+    """Running team return, each agent's own return and length of every copy; emits a record when
+    an episode ends (``agent_returns``: what a3c2 splits into per-team and per-group returns)."""
 
     def __init__(self, num_envs: int, shared_reward: bool = False):
         self.shared_reward = shared_reward
         self.returns = np.zeros(num_envs, dtype=np.float64)
         self.lengths = np.zeros(num_envs, dtype=np.int64)
+        self.agent_returns: np.ndarray | None = None  # [B, J], sized by the first rewards
 
     def add(self, rewards: np.ndarray) -> None:
         # A team reward handed to every agent is one reward, not J of them.
         self.returns += rewards.max(axis=1) if self.shared_reward else rewards.sum(axis=1)
+        if self.agent_returns is None:
+            self.agent_returns = np.zeros(rewards.shape, np.float64)
+        self.agent_returns += rewards
         self.lengths += 1
 
     def close(self, b: int, metrics: dict) -> dict:
@@ -90,10 +97,13 @@ class EpisodeBook:
 
     def close_many(self, idx: np.ndarray, metrics: list[dict]) -> list[dict]:
         """``close`` for each copy in ``idx`` (with its metrics), at once."""
-        records = [{"env": b, "return": r, "length": n, **m}
-                   for b, r, n, m in zip(idx.tolist(), self.returns[idx].tolist(), self.lengths[idx].tolist(), metrics)]
+        agents = self.agent_returns[idx].tolist() if self.agent_returns is not None else [[] for _ in idx]
+        records = [{"env": b, "return": r, "length": n, "agent_returns": a, **m} for b, r, n, a, m in
+                   zip(idx.tolist(), self.returns[idx].tolist(), self.lengths[idx].tolist(), agents, metrics)]
         self.returns[idx] = 0.0
         self.lengths[idx] = 0
+        if self.agent_returns is not None:
+            self.agent_returns[idx] = 0.0
         return records
 
 
@@ -111,6 +121,8 @@ class NativeVecEnv(VecEnv):
         self.graph_roles = int(core.graph_roles)
         self.shared_reward = core.shared_reward
         self.agent_names = list(core.agent_names)
+        self.teams = core.teams()
+        self.teams_source = contract.DECLARED
         self._book = EpisodeBook(self.num_envs, self.shared_reward)
         self._seed = seed
 
@@ -170,6 +182,8 @@ class ParallelVecEnv(VecEnv):
         self.has_graph = contract.restricts_hearing(first)
         self.graph_roles = contract.graph_roles(first)
         self.shared_reward = contract.shared_reward(first)
+        self.teams = contract.teams(first)
+        self.teams_source = contract.teams_source(first)
         self._seed = seed
         self._obs = np.zeros((num_envs, self.num_agents, max(self.obs_dims)), np.float32)
         self._alive = np.zeros((num_envs, self.num_agents), bool)

@@ -7,7 +7,8 @@ changes nothing; the runner sees only the step (a (4,) Box) and is paid 1 for ea
 step ``scout_steps``, the episode ends after ``length`` steps, so the runner can only learn the
 target through the channel while the scouts are there.
 
-``make_heard`` adds a ``communication_graph()``. The other factories are the cases ``a3c2`` must
+``make_heard`` adds a ``communication_graph()``, ``make_one_team`` a ``teams()`` (all one team,
+where the default splits the scouts from the runner by their names). The other factories are the cases ``a3c2`` must
 refuse: a Dict observation, a Box action, spaces that change on reset, and a factory that returns
 something else.
 """
@@ -89,6 +90,15 @@ class _Heard(Relay):
 
 def make_heard(**kwargs) -> Relay:
     return _Heard(**kwargs)
+
+
+class _OneTeam(Relay):
+    def teams(self):
+        return {"relay": list(self.possible_agents)}
+
+
+def make_one_team(**kwargs) -> Relay:
+    return _OneTeam(**kwargs)
 
 
 class _DictObs(Relay):

@@ -9,7 +9,7 @@ import click
 import envs
 from a3c2.cli.errors import UserError, user_errors
 from a3c2.cli.options import apply_options, env_arg_option
-from a3c2.config import Config, ConfigError, EnvConfig, config_from_preset
+from a3c2.config import Config, ConfigError, EnvConfig, config_from_preset, team_table
 from a3c2.evaluation import result_lines
 from a3c2.policy_bounds import POLICIES, measure
 from envs.oracles import ORACLES
@@ -64,8 +64,10 @@ def chosen_policies(env: EnvConfig, policy: str) -> tuple[str, ...]:
 @click.option("--seed", default=12345, show_default=True, type=int)
 @click.option("--policy", default="all", show_default=True, type=click.Choice([*POLICIES, "both", "all"]),
               help="all: every policy the env has; both: random and oracle")
+@click.option("--team", "team_specs", multiple=True, metavar="A,B",
+              help="agents A and B form one team, for the return per team (repeatable, as for train)")
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object: policy -> result")
-def bounds_command(preset, env_name, env_args, episodes, seed, policy, as_json):
+def bounds_command(preset, env_name, env_args, episodes, seed, policy, team_specs, as_json):
     """The random policy (lower bound), a scripted team that knows what a learned team knows, and
     the scripted oracle with privileged information (upper bound), measured as `a3c2 eval` measures
     a checkpoint: mean/std return, mean length and every env metric."""
@@ -73,6 +75,8 @@ def bounds_command(preset, env_name, env_args, episodes, seed, policy, as_json):
         raise UserError("--episodes must be >= 1")
     env = env_config(preset, env_name, env_args)
     chosen = chosen_policies(env, policy)
-    results = {name: measure(env.name, name, episodes, seed, **env.kwargs) for name in chosen}
+    with user_errors(ConfigError):
+        teams = team_table(team_specs)
+        results = {name: measure(env.name, name, episodes, seed, teams=teams, **env.kwargs) for name in chosen}
     lines = [line for result in results.values() for line in result_lines(result)]
     click.echo(json.dumps(results) if as_json else "\n".join(lines))

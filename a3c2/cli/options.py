@@ -50,6 +50,8 @@ def field_option(cls, f: dataclasses.Field, show_default: bool | str = False):
         show_default = f"{shown:g}" if isinstance(shown, float) else str(shown)
     if isinstance(show_default, str):
         help_ += f"  [default: {show_default}]"
+    if "repeat" in f.metadata:  # a flag given once per item, which the field's parser reads as a whole
+        return click.option(flag_of(cls, f), f.name, type=str, multiple=True, help=help_)
     kind = click.Choice(choices(cls)[f.name]) if f.name in choices(cls) else None if hint is bool else hint
     return click.option(flag_of(cls, f), f.name, type=kind, default=None, help=help_)
 
@@ -58,6 +60,8 @@ def apply_flags(target, options: dict):
     """The dataclass ``target`` with the value of each of its fields' flags that was given."""
     for f in dataclasses.fields(target):
         value = options.get(f.name)
+        if "repeat" in f.metadata:
+            value = f.metadata["repeat"](value) if value else None  # not given: an empty tuple
         if value is not None:
             setattr(target, f.name, value / 1000 if f.metadata.get("milliseconds") else value)
     return target

@@ -14,6 +14,7 @@ from a3c2.cli.local_training import prepare_run_dir, run_in_process
 from a3c2.cli.process_training import TrainingFailed, run_processes
 from a3c2.run_dir import require_new
 from a3c2.team_builder import EnvShape
+from a3c2.teams import warn_about_teams
 from envs import UnknownEnvError
 
 
@@ -48,6 +49,7 @@ def checked_config(preset, env_name, env_args, options, config_file=None):
     try:
         cfg = config_from_options(preset, env_args, options, env_name, config_file)
         EnvShape.probe(cfg)
+        warn_about_teams(cfg)
         return cfg
     except (ConfigError, UnknownEnvError) as e:
         raise UserError(str(e)) from None

@@ -13,7 +13,7 @@ from a3c2.config import Config, ConfigError, channel_overrides, config_from_pres
 from a3c2.evaluation import evaluate as _evaluate
 from a3c2.cli.local_training import prepare_run_dir, run_in_process
 from a3c2.team_builder import EnvShape
-from a3c2.teams import warn_about_teams
+from a3c2.teams import hearing_mask, warn_about_teams
 from a3c2.team_policy import TeamPolicy
 from a3c2.run_dir import load_run, require_new
 from a3c2.trained_team import team_from_run
@@ -94,7 +94,8 @@ def load_policy(run_dir, greedy: bool = True, seed: int = 0, p_loss: float | Non
         agents = list(env.possible_agents)
         obs_dims = [int(np.prod(env.observation_space(a).shape)) for a in agents]
         graph_roles = contract.graph_roles(env)
-    return TeamPolicy(cfg, team, agents, obs_dims, graph_roles, greedy=greedy, seed=seed)
+    return TeamPolicy(cfg, team, agents, obs_dims, graph_roles, greedy=greedy, seed=seed,
+                      hearing=hearing_mask(cfg, EnvShape.probe(cfg).teams(cfg)))
 
 
 def _load(run_dir, p_loss, noise, p_jumble):

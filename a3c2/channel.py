@@ -45,9 +45,11 @@ def others_index(num_agents: int) -> np.ndarray:
         num_agents, max(num_agents - 1, 0))
 
 
-def topology_mask(cfg: ChannelConfig, num_agents: int, graph: np.ndarray | None, num_envs: int) -> np.ndarray:
+def topology_mask(cfg: ChannelConfig, num_agents: int, graph: np.ndarray | None, num_envs: int,
+                  hearing: np.ndarray | None = None) -> np.ndarray:
     """[B, Jr, Js] bool: who may hear whom this step (never oneself). ``graph`` is nonzero
-    where the receiver hears the sender (its value, where the env names roles, is the role)."""
+    where the receiver hears the sender (its value, where the env names roles, is the role);
+    ``hearing`` [Jr, Js], where given, rules out more pairs (``--hear team``: a3c2/teams.py)."""
     j = num_agents
     if cfg.topology == "local" and graph is not None:
         mask = graph != 0
@@ -58,20 +60,23 @@ def topology_mask(cfg: ChannelConfig, num_agents: int, graph: np.ndarray | None,
     else:
         mask = np.ones((num_envs, j, j), bool)
     mask[:, np.arange(j), np.arange(j)] = False
+    if hearing is not None:
+        mask &= hearing[None]
     return mask
 
 
 def draw(cfg: ChannelConfig, rng: np.random.Generator, cc: int, graph: np.ndarray | None,
-         senders_alive: np.ndarray, receivers_alive: np.ndarray, same_episode: np.ndarray) -> ChannelDraws:
+         senders_alive: np.ndarray, receivers_alive: np.ndarray, same_episode: np.ndarray,
+         hearing: np.ndarray | None = None) -> ChannelDraws:
     """Draw one step's delivery for messages sent now and received at the next step.
 
     ``graph`` is the environment's graph at the next step, the receiving one. ``senders_alive``
     [B, J] is who sends now, ``receivers_alive`` [B, J] who is there to receive at the next step,
     ``same_episode`` [B] false where the episode ended in between (nothing crosses an episode
-    boundary).
+    boundary). ``hearing``: ``topology_mask``'s.
     """
     b, j = senders_alive.shape
-    allowed = topology_mask(cfg, j, graph, b)
+    allowed = topology_mask(cfg, j, graph, b, hearing)
     allowed &= senders_alive[:, None, :] & receivers_alive[:, :, None] & same_episode[:, None, None]
     delivered = allowed
     lost = 0

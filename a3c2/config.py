@@ -123,6 +123,9 @@ class ModelConfig:
 class ChannelConfig:
     topology: Literal["broadcast", "local", "unicast"] = "broadcast"
     """who hears whom: broadcast (all), local (the environment's graph), unicast (agent i -> i+1)"""
+    hear: Literal["all", "team"] = "all"
+    """on top of the topology: all (opponents may eavesdrop), or team (a receiver hears only its
+    teammates: a private channel; see --team)"""
     per_receiver: bool = flag("--per-receiver/--one-message", False)
     """each sender emits a distinct message for every receiver (instead of one message to all)"""
     receive: Literal["slots", "roles", "sum", "mean"] = "slots"

@@ -12,7 +12,7 @@ from a3c2.channel import Channel, ChannelDraws, draw, silent_draws
 from a3c2.config import Config
 from a3c2.episode_stats import with_part_returns
 from a3c2.team import Team
-from a3c2.teams import return_parts, teams_of
+from a3c2.teams import hearing_mask, return_parts, teams_of
 
 
 @dataclass
@@ -71,6 +71,7 @@ class RolloutCollector:
         self.cc = cfg.model.comm_channels
         teams = teams_of(cfg, vec)
         self.channel = Channel(cfg.channel, vec.num_agents, self.cc, vec.graph_roles, teams.index)
+        self.hearing = hearing_mask(cfg, teams)
         self.return_parts = return_parts(teams, vec.roles)
         self.rng = np.random.default_rng(seed)
         self.gen = torch.Generator().manual_seed(seed)
@@ -132,7 +133,8 @@ class RolloutCollector:
             act_buf[t], rew_buf[t], end_buf[t] = actions, step.rewards, step.agent_done
             # Routed by the graph of the receiving step, as the paper's reference does: a car that
             # has just reached an approach hears the crossing car it must now negotiate with.
-            draws = draw(self.cfg.channel, self.rng, self.cc, step.graph, self.alive, step.alive, ~step.done)
+            draws = draw(self.cfg.channel, self.rng, self.cc, step.graph, self.alive, step.alive, ~step.done,
+                             self.hearing)
             attempted += draws.attempted
             lost += draws.lost
             self.prev_send_obs, self.prev_draws = self.obs, draws

@@ -14,13 +14,14 @@ from a3c2.team import Team
 
 class TeamPolicy:
     def __init__(self, cfg: Config, team: Team, agents, obs_dims, graph_roles: int = 0,
-                 greedy: bool = True, seed: int = 0):
+                 greedy: bool = True, seed: int = 0, hearing: np.ndarray | None = None):
         self.cfg, self.team, self.greedy = cfg, team, greedy
         self.agents = list(agents)
         self.obs_dims = tuple(obs_dims)
         self._index = {a: j for j, a in enumerate(self.agents)}
         self.cc = cfg.model.comm_channels
         self.channel = Channel(cfg.channel, len(self.agents), self.cc, graph_roles)
+        self.hearing = hearing  # [J, J] under --hear team (a3c2/teams.py), else None
         self.rng = np.random.default_rng(seed)
         self.gen = torch.Generator().manual_seed(seed)
         self.reset()
@@ -57,7 +58,7 @@ class TeamPolicy:
             draws = silent_draws(1, j)
         else:
             draws = draw(self.cfg.channel, self.rng, self.cc, self._graph(graph), self._alive, alive,
-                         np.ones(1, bool))
+                         np.ones(1, bool), self.hearing)
         sent = self._sent if self._sent is not None else torch.zeros(1, j, self.team.message_dim)
         rc = self.channel.receive_draws(sent, draws)
         o = torch.from_numpy(x)

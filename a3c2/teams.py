@@ -85,6 +85,12 @@ def teams_of(cfg: Config, vec) -> Teams:
     return resolve_teams(cfg.channel.teams, vec.agent_names, vec.teams, vec.teams_source)
 
 
+def hearing_mask(cfg: Config, teams: Teams) -> np.ndarray | None:
+    """[Jr, Js] who may hear whom on top of the topology: teammates only under ``--hear team`` (a
+    private channel), None (no further restriction) under ``--hear all``."""
+    return teams.same_team() if cfg.channel.hear == "team" else None
+
+
 def return_parts(teams: Teams, roles) -> dict[str, tuple[int, ...]]:
     """What an episode's return is split into: "team/<name>" for each team where there are several,
     "group/<role>" for each role (agents of a role share networks) where there are several."""
@@ -135,7 +141,7 @@ def random_rollout(cfg: Config, vec) -> tuple[np.ndarray, np.ndarray, np.ndarray
     rewards, acted, hears = [], [], np.zeros((j, j), bool)
     start = time.monotonic()
     while len(rewards) < PROBE_STEPS and time.monotonic() - start < PROBE_SECONDS:
-        hears |= topology_mask(cfg.channel, j, step.graph, 1)[0]
+        hears |= topology_mask(cfg.channel, j, step.graph, 1, hearing_mask(cfg, teams_of(cfg, vec)))[0]
         acted.append(step.alive[0])
         step = vec.step(np.where(step.alive, act(vec), 0))
         rewards.append(step.rewards[0])
@@ -211,4 +217,5 @@ def opponents_that_hear(teams: Teams, rewards: np.ndarray, acted: np.ndarray, he
     if not pairs:
         return []
     return [f"teams with opposed rewards under a random policy share a channel (correlation: {', '.join(pairs)}): "
-            "each hears the other's messages, though its loss does not train them"]
+            "each hears the other's messages, though its loss does not train them (--hear team makes the channel "
+            "private)"]

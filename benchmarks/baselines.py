@@ -37,6 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--env-arg", action="append", default=[], metavar="K=V",
                         help="an argument of the environment (JSON value, else a string); repeatable")
     parser.add_argument("--max-steps", type=int, required=True, help="env-step budget")
+    parser.add_argument("--max-time", type=float, default=0.0,
+                        help="seconds after which the run stops at the end of a batch (0: no limit)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True, help="run directory to write")
     parser.add_argument("--log-interval", type=float, default=5.0, help="seconds between metrics lines")
@@ -53,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     run = BaselineRun(algorithm=args.algorithm.lower(), env=args.env, max_steps=args.max_steps, seed=args.seed,
                       out=args.out, env_kwargs=_pairs(args.env_arg, "--env-arg"),
                       log_interval=args.log_interval, overrides=_pairs(args.set, "--set"),
-                      model=args.model, route=args.route)
+                      model=args.model, route=args.route, max_time=args.max_time)
     try:
         line = run_baseline(run)
     except BaselineError as e:

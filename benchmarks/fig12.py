@@ -1,20 +1,24 @@
-"""The paper's Fig. 12 and Table 2 baselines redone: BenchMARL's QMIX, VDN, MAPPO and IPPO on the POC
-suite and MADDPG and IDDPG on Cooperative Navigation and Communication, beside A3C2 (CC > 0) and
-A3C (CC = 0), every algorithm with the same env-step budget and seeds.
+"""The paper's Fig. 12, Fig. 13 and Table 2 baselines redone: BenchMARL's QMIX, VDN, MAPPO and IPPO
+(each with an MLP and with a GRU) on the POC suite, and MADDPG and IDDPG on the MPE envs, beside
+A3C2 (CC > 0) and A3C (CC = 0), every algorithm with the same env-step budget and seeds.
 
     python benchmarks/fig12.py --seeds 2 --jobs 2 --out runs/fig12
-    python benchmarks/fig12.py --envs hidden-reward --algorithms mappo a3c2 --seeds 1 --budget 20000 --out /tmp/f12
+    python benchmarks/fig12.py --envs navigation --algorithms mappo a3c2 a3c --seeds 2 --out runs/fig12
+    python benchmarks/fig12.py --budgets small --envs hidden-reward --seeds 1 --budget 20000 --out /tmp/f12
 
 Run it in the venv with the "baselines" extra (a3c2/baselines/__init__.py): the baselines
 run through ``benchmarks/baselines.py`` and A3C2 through ``a3c2 train`` in that venv's Python.
 
-- **Budget** (``BUDGETS``, or ``--budget`` for all): BenchMARL steps our envs through TorchRL's
-  wrapper at 70 to 400 env steps a second on one core, so that the sweep fits in about 2 hours
-  of 2 cores every algorithm gets 1e5 env steps on hidden reward, 6e4 on navigation and pursuit,
-  1.5e4 on traffic (40 cars to a step) and 4e4 on the MPE pair. A3C2 at that budget uses
-  short rollouts (``A3C2_SMALL_BUDGET``: 16 envs per worker, t_max 5, lr 2e-3; its presets'
-  64 x 25 rollouts take only a few dozen updates in 1e5 env steps); its presets' own results at
-  their budgets are in docs/RESULTS.md (Fig. 10, Table 2).
+- **Budget** (``--budgets``, or ``--budget N`` for every env):
+  - ``preset`` (the default, ``preset_budget``): the A3C2 preset's budget, or 5M env steps where
+    that is larger, and A3C2 and A3C run their presets unchanged. BenchMARL steps our envs through
+    the batched TorchRL env (a3c2/baselines/batched_env.py) at thousands of env steps a second;
+    a baseline still short of the budget after ``--max-time`` (90 minutes) stops at the end of a
+    batch and is marked as cut in the tables.
+  - ``small`` (``SMALL_BUDGETS``, the earlier sweep that fitted in 2 hours when BenchMARL stepped
+    our envs one copy at a time): 1e5 env steps on hidden reward, 6e4 on navigation and pursuit,
+    1.5e4 on traffic and 4e4 on the MPE envs, and A3C2 with short rollouts
+    (``A3C2_SMALL_BUDGET``: 16 envs per worker, t_max 5, lr 2e-3).
 - **Shared settings**: every run gets the preset's env arguments (Pursuit's 3 predators,
   spread's shared team reward) and its discount. The baselines on speaker-listener get the
   env's built-in channel (``builtin_comm=true``: the speaker's 3 words, as in the paper's MADDPG
@@ -27,13 +31,17 @@ run through ``benchmarks/baselines.py`` and A3C2 through ``a3c2 train`` in that 
 - **Outputs**: ``OUT/ENV-ALGO-sS/`` per run (reused when its ``result.json`` exists),
   ``OUT/fig12-ENV.png`` (training return against env steps, one curve per algorithm, the
   random and oracle policies of ``a3c2 bounds`` dashed), ``OUT/fig12.md`` and ``OUT/fig12.json``;
-  ``--table-only`` writes these from the runs already done, training nothing.
+  ``--table-only`` writes these from the runs already done, training nothing. The tables also give
+  every algorithm's training return at 10 %, 50 % and 100 % of the budget (equal env steps) and at
+  10 %, 50 % and 100 % of A3C2's wall time (equal wall time), and A3C2's lead over each in
+  standard errors of the difference of the seed means.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -47,17 +55,39 @@ from reproduce import A3C2, RunFailed, bounds, plot, run_all, run_command, say, 
 
 BASELINES_SCRIPT = Path(__file__).resolve().parent / "baselines.py"
 POC = ("hidden-reward", "navigation", "pursuit", "traffic")
-MPE = ("mpe-spread", "mpe-speaker-listener")
-POC_ALGORITHMS = ("qmix", "vdn", "mappo", "ippo")
+# Table 2's pair, then Fig. 13's: Cooperative Reference and Tag against the learned prey.
+MPE = ("mpe-spread", "mpe-speaker-listener", "mpe-reference", "mpe-tag-duel")
+RECURRENT = "-gru"  # an algorithm key with it runs BenchMARL's GRU model (benchmarks/baselines.py --model gru)
+POC_ALGORITHMS = ("qmix", "vdn", "mappo", "ippo", "qmix-gru", "vdn-gru", "mappo-gru", "ippo-gru")
 MPE_ALGORITHMS = ("maddpg", "iddpg")
 OURS = ("a3c2", "a3c")
-BUDGETS = {"hidden-reward": 100_000, "navigation": 60_000, "pursuit": 60_000, "traffic": 15_000,
-           "mpe-spread": 40_000, "mpe-speaker-listener": 40_000}
+SMALL_BUDGETS = {"hidden-reward": 100_000, "navigation": 60_000, "pursuit": 60_000, "traffic": 15_000,
+                 "mpe-spread": 40_000, "mpe-speaker-listener": 40_000, "mpe-reference": 40_000,
+                 "mpe-tag-duel": 40_000}
+MIN_PRESET_BUDGET = 5_000_000
 BASELINE_ENV_ARGS = {"mpe-speaker-listener": {"builtin_comm": True}}
 A3C2_SMALL_BUDGET = ("--envs-per-worker", "16", "--t-max", "5", "--lr", "2e-3")
-LABELS = {"a3c2": "A3C2 (CC>0)", "a3c": "A3C (CC=0)", "qmix": "QMIX", "vdn": "VDN", "mappo": "MAPPO",
-          "ippo": "IPPO", "maddpg": "MADDPG", "iddpg": "IDDPG"}
+BASE_LABELS = {"a3c2": "A3C2 (CC>0)", "a3c": "A3C (CC=0)", "qmix": "QMIX", "vdn": "VDN", "mappo": "MAPPO",
+               "ippo": "IPPO", "maddpg": "MADDPG", "iddpg": "IDDPG"}
 FINAL_FRACTION = 0.1  # the training return is read over the last 10 % of the budget
+CHECKPOINTS = (0.1, 0.5, 1.0)  # fractions of the budget, and of A3C2's wall time, in the tables
+MAX_TIME = 5400.0  # seconds a baseline may train before it is cut (the issue's 90 minutes)
+
+
+def label(algorithm: str) -> str:
+    base, _, model = algorithm.partition("-")
+    return BASE_LABELS[base] + (f" ({model.upper()})" if model else "")
+
+
+def preset_budget(env: str) -> int:
+    """The A3C2 preset's env steps, or MIN_PRESET_BUDGET where that is larger."""
+    return max(config_from_preset(env).train.max_steps, MIN_PRESET_BUDGET)
+
+
+def budget_of(env: str, budgets: str, fixed: int | None) -> int:
+    if fixed:
+        return fixed
+    return SMALL_BUDGETS[env] if budgets == "small" else preset_budget(env)
 
 
 @dataclass(frozen=True)
@@ -67,6 +97,8 @@ class Run:
     seed: int
     budget: int
     out: Path
+    small: bool = False  # the "small" budgets: A3C2 with short rollouts, fine-grained logging
+    max_time: float = MAX_TIME
 
     @property
     def run_dir(self) -> Path:
@@ -76,12 +108,16 @@ class Run:
         preset = config_from_preset(self.env)
         if self.algorithm in OURS:
             cc = () if self.algorithm == "a3c2" else ("--comm-channels", "0")
-            return [*A3C2, "train", "--preset", self.env, *cc, *A3C2_SMALL_BUDGET, "--max-steps", str(self.budget),
-                    "--seed", str(self.seed), "--log-interval", "0.1", "--out", str(self.run_dir), "--no-progress"]
+            rollouts = A3C2_SMALL_BUDGET if self.small else ()
+            return [*A3C2, "train", "--preset", self.env, *cc, *rollouts, "--max-steps", str(self.budget),
+                    "--seed", str(self.seed), "--log-interval", "0.1" if self.small else "5",
+                    "--out", str(self.run_dir), "--no-progress"]
+        algorithm, _, model = self.algorithm.partition("-")
         env_args = {**preset.env.kwargs, **BASELINE_ENV_ARGS.get(self.env, {})}
-        return [sys.executable, str(BASELINES_SCRIPT), self.algorithm, "--env", preset.env.name,
+        return [sys.executable, str(BASELINES_SCRIPT), algorithm, "--model", model or "mlp", "--env", preset.env.name,
                 *[f"--env-arg={k}={json.dumps(v)}" for k, v in env_args.items()],
-                "--max-steps", str(self.budget), "--seed", str(self.seed), "--log-interval", "2",
+                "--max-steps", str(self.budget), "--max-time", f"{self.max_time:g}", "--seed", str(self.seed),
+                "--log-interval", "2" if self.small else "10",
                 f"--set=experiment.gamma={preset.train.gamma}", "--out", str(self.run_dir)]
 
 
@@ -102,16 +138,18 @@ def final_window(run_dir: Path, budget: int, metric: str | None) -> dict:
 
 def train_one(run: Run, episodes: int, logs: Path) -> dict:
     result_file = run.run_dir / "result.json"
-    if result_file.is_file():
-        return json.loads(result_file.read_text()) | {"reused": True}
+    if result_file.is_file():  # its run directory is where it lies now (a sweep's runs may be moved)
+        return json.loads(result_file.read_text()) | {"reused": True, "run": str(run.run_dir)}
     log = logs / f"{run.run_dir.name}.log"
     command = run.command()
     start = time.monotonic()
     run_command(command, log)
     wall = time.monotonic() - start
     metric = KEY_METRIC.get(run.env)
+    timing = run.run_dir / "timing.json"
+    cut = json.loads(timing.read_text()).get("cut", False) if timing.is_file() else False
     result = {"env": run.env, "algorithm": run.algorithm, "seed": run.seed, "budget": run.budget,
-              "run": str(run.run_dir), "wall_s": wall, "command": command,
+              "run": str(run.run_dir), "wall_s": wall, "command": command, "cut": cut,
               "final": final_window(run.run_dir, run.budget, metric)}
     if run.algorithm in OURS:
         result["greedy"] = json.loads(run_command([*A3C2, "eval", str(run.run_dir), "--episodes", str(episodes),
@@ -123,22 +161,64 @@ def train_one(run: Run, episodes: int, logs: Path) -> dict:
 def describe(r: dict) -> str:
     final = r["final"]
     greedy = f", greedy {r['greedy']['return_mean']:.2f}" if "greedy" in r else ""
+    cut = " (cut: short of the budget)" if r.get("cut") else ""
     return (f"{Path(r['run']).name}: training return {final['return']:.2f} over {final['episodes']} episodes"
-            f"{greedy}, {final['env_steps']:,} env steps in {r['wall_s']:.0f} s" + (" (done before)" if r["reused"] else ""))
+            f"{greedy}, {final['env_steps']:,} env steps in {r['wall_s']:.0f} s{cut}"
+            + (" (done before)" if r["reused"] else ""))
+
+
+def window_return(run_dir: Path, key: str, low: float, high: float) -> float | None:
+    """Episode-weighted mean training return of the metrics lines with ``key`` (env_steps or time)
+    in (low, high]; None where none has episodes there."""
+    lines = [json.loads(x) for x in (Path(run_dir) / "metrics.jsonl").read_text().splitlines() if x.strip()]
+    window = [x for x in lines if low < x[key] <= high and x.get("episodes_in_interval")
+              and x.get("return_mean") is not None]
+    if not window:
+        return None
+    return float(np.average([x["return_mean"] for x in window], weights=[x["episodes_in_interval"] for x in window]))
+
+
+def checkpoints(result: dict, a3c2_wall: float | None) -> dict:
+    """The run's training return over the 10 % of the budget (of A3C2's wall time) that ends at
+    each of CHECKPOINTS: {"steps": [...], "time": [...]} (None where the run has no episodes there,
+    or never got that far)."""
+    budget = result["budget"]
+    steps = [window_return(result["run"], "env_steps", (f - FINAL_FRACTION) * budget, f * budget) for f in CHECKPOINTS]
+    times = [window_return(result["run"], "time", (f - FINAL_FRACTION) * a3c2_wall, f * a3c2_wall)
+             if a3c2_wall else None for f in CHECKPOINTS]
+    return {"steps": steps, "time": times}
+
+
+def lead(ours: dict, theirs: dict) -> float | None:
+    """A3C2's lead over a baseline in standard errors of the difference of the seed means."""
+    if ours["mean"] is None or theirs["mean"] is None or ours["se"] is None or theirs["se"] is None:
+        return None
+    spread = math.hypot(ours["se"], theirs["se"])
+    return (ours["mean"] - theirs["mean"]) / spread if spread > 0 else None
 
 
 def rows_of(env: str, algorithms: list[str], results: list[dict]) -> list[dict]:
+    ours = [r for r in results if r["env"] == env and r["algorithm"] == "a3c2"]
+    a3c2_wall = float(np.mean([r["wall_s"] for r in ours])) if ours else None
     rows = []
     for algorithm in algorithms:
         runs = [r for r in results if r["env"] == env and r["algorithm"] == algorithm]
         if runs:
-            rows.append({"algorithm": algorithm, "label": LABELS[algorithm], "seeds": [r["seed"] for r in runs],
+            points = [checkpoints(r, a3c2_wall) for r in runs]
+            rows.append({"algorithm": algorithm, "label": label(algorithm), "seeds": [r["seed"] for r in runs],
                          "return": stats(r["final"]["return"] for r in runs),
                          "metric": stats(r["final"]["metric"] for r in runs),
                          "greedy_return": stats(r["greedy"]["return_mean"] for r in runs if "greedy" in r),
                          "wall_s": stats(r["wall_s"] for r in runs),
                          "env_steps_per_s": stats(r["final"]["env_steps"] / r["wall_s"] for r in runs),
+                         "cut": [r["final"]["env_steps"] for r in runs if r.get("cut")],
+                         "at_steps": [stats(p["steps"][i] for p in points) for i in range(len(CHECKPOINTS))],
+                         "at_time": [stats(p["time"][i] for p in points) for i in range(len(CHECKPOINTS))],
                          "runs": [r["run"] for r in runs]})
+    mine = next((row for row in rows if row["algorithm"] == "a3c2"), None)
+    for row in rows:
+        row["lead_se"] = {kind: [lead(m, t) for m, t in zip(mine[kind], row[kind])] if mine else []
+                          for kind in ("at_steps", "at_time")}
     return rows
 
 
@@ -165,8 +245,27 @@ def markdown(tables: dict, episodes: int) -> str:
             value = result.get(table["metric"]) if table["metric"] else None
             out.append(f"| {policy} policy | – | {result['return_mean']:.2f} | "
                        f"{'–' if value is None else f'{value:.2f}'} | – | – | – |")
-        out.append("")
+        cut = [f"{row['label']} (seeds stopped at {', '.join(f'{n:,}' for n in row['cut'])} env steps)"
+               for row in table["rows"] if row["cut"]]
+        if cut:
+            out += ["", "Cut at the time limit, short of the budget: " + "; ".join(cut) + "."]
+        out += ["", checkpoint_table(table), ""]
     return "\n".join(out)
+
+
+def checkpoint_table(table: dict) -> str:
+    """Training return at 10/50/100 % of the budget and of A3C2's wall time, with A3C2's lead in se."""
+    heads = [f"{f:.0%} steps" for f in CHECKPOINTS] + [f"{f:.0%} A3C2 time" for f in CHECKPOINTS]
+    out = ["| algorithm | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
+    for row in table["rows"]:
+        cells = []
+        for kind in ("at_steps", "at_time"):
+            for s, lead_se in zip(row[kind], row["lead_se"][kind] or [None] * len(CHECKPOINTS)):
+                mark = "" if lead_se is None or row["algorithm"] == "a3c2" else f" ({lead_se:+.1f} se)"
+                cells.append(_cell(s) + mark)
+        out.append(f"| {row['label']} | " + " | ".join(cells) + " |")
+    return ("Training return at equal env steps and at equal wall time (A3C2's lead over each, in standard "
+            "errors, in brackets):\n\n" + "\n".join(out))
 
 
 def figure(env: str, rows: list[dict], bound: dict, out: Path) -> str | None:
@@ -189,7 +288,12 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help=f"default: {' '.join(POC_ALGORITHMS)} on the POC envs, {' '.join(MPE_ALGORITHMS)} on "
                              f"MPE, and {' '.join(OURS)} everywhere")
     parser.add_argument("--seeds", type=int, default=2)
+    parser.add_argument("--budgets", choices=("preset", "small"), default="preset",
+                        help="preset: the A3C2 preset's budget or 5M env steps, whichever is larger; small: the "
+                             "earlier 1e4-1e5 sweep")
     parser.add_argument("--budget", type=int, default=None, help="env steps per run for every env")
+    parser.add_argument("--max-time", type=float, default=MAX_TIME,
+                        help="seconds after which a baseline stops short of its budget, marked as cut")
     parser.add_argument("--episodes", type=int, default=300, help="greedy eval episodes of the A3C2 runs")
     parser.add_argument("--jobs", type=int, default=2, help="runs at once (each baseline uses one core)")
     parser.add_argument("--out", type=Path, required=True)
@@ -206,13 +310,14 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     # seed by seed, so that an interrupted sweep has every algorithm at the first seeds
-    runs = [Run(env, algorithm, seed, args.budget or BUDGETS[env], args.out)
+    runs = [Run(env, algorithm, seed, budget_of(env, args.budgets, args.budget), args.out,
+                small=args.budgets == "small", max_time=args.max_time)
             for seed in range(1, args.seeds + 1) for env in args.envs for algorithm in algorithms_for(env, args.algorithms)]
     say(f"fig12: {len(runs)} runs, {args.jobs} at a time")
     logs = args.out / "logs"
     if args.table_only:
-        results, failures = [json.loads((r.run_dir / "result.json").read_text()) for r in runs
-                             if (r.run_dir / "result.json").is_file()], []
+        results, failures = [json.loads((r.run_dir / "result.json").read_text()) | {"run": str(r.run_dir)}
+                             for r in runs if (r.run_dir / "result.json").is_file()], []
     else:
         results, failures = run_all([lambda r=r: train_one(r, args.episodes, logs) for r in runs], args.jobs,
                                     describe)
@@ -222,7 +327,7 @@ def main(argv=None) -> int:
         if not rows:
             continue
         bound = bounds(env, 1000, args.out)
-        tables[env] = {"budget": args.budget or BUDGETS[env], "metric": KEY_METRIC.get(env), "rows": rows,
+        tables[env] = {"budget": budget_of(env, args.budgets, args.budget), "metric": KEY_METRIC.get(env), "rows": rows,
                        "bounds": bound, "figure": figure(env, rows, bound, args.out)}
     write_json(args.out / "fig12.json", {"tables": tables, "failures": failures, "eval_episodes": args.episodes})
     (args.out / "fig12.md").write_text(markdown(tables, args.episodes))

@@ -6,9 +6,18 @@ eval D --episodes N --json`` (greedy). The random policy (uniform actions) is me
 same number of episodes with eval's counting (every env copy contributes equally) and seed.
 
     python benchmarks/own_env_pettingzoo.py --envs pursuit kaz --seeds 1 2 --out runs/pettingzoo
+    python benchmarks/own_env_pettingzoo.py --envs crypto adversary --kinds cc cc0 broadcast \
+        --seeds 1 2 3 --out runs/mixed
+
+Kinds: ``cc`` (the channel, with the env's flags: on the mixed-motive envs its teams and a private
+channel, ``--hear team``), ``cc0`` (its silent twin), ``eavesdrop`` (the teams, but everyone hears
+everyone: credit stays in the team, the opponent still reads the messages) and ``broadcast`` (the
+channel with every agent in one team, everyone hearing: each agent's loss trains every sender's
+messages, opponents' included, which is what a3c2 did before teams). On the mixed-motive envs the
+table also gives the good team's return (``GOOD``: the sum of its groups' returns).
 
 Prints a markdown table and writes every number (commands and wall times included) to
-OUT/results.jsonl.
+OUT/results.jsonl; a run already there is not trained again.
 """
 
 from __future__ import annotations
@@ -41,15 +50,44 @@ ENVS = {
     # reaches the bottom. Archers and knights get their own networks (roles from the names).
     "kaz": ("pettingzoo.butterfly.knights_archers_zombies_v11:parallel_env", {},
             ["--envs-per-worker", "16", "--max-steps", "250000", "--max-time", "290"]),
+    # mpe2 Simple Adversary: 2 good agents (one team by their names, "agent") who know the target
+    # landmark, and an adversary who does not and is rewarded for nearing it.
+    "adversary": ("mpe2.simple_adversary_v3:parallel_env", {},
+                  ["--workers", "1", "--max-steps", "2000000", "--max-time", "300", "--hear", "team"]),
+    # mpe2 Simple Crypto: Alice sends Bob a message that Eve must not decode; by their names the
+    # three are three teams, so Alice and Bob are made one.
+    "crypto": ("mpe2.simple_crypto_v3:parallel_env", {},
+               ["--workers", "1", "--max-steps", "2000000", "--max-time", "300", "--team", "good=alice_0,bob_0",
+                "--hear", "team"]),
 }
+# The good team's groups (roles) on the mixed-motive envs.
+GOOD = {"adversary": ("agent",), "crypto": ("alice", "bob")}
+ALL_AGENTS = {"adversary": "adversary_0,agent_0,agent_1", "crypto": "eve_0,bob_0,alice_0"}
+KINDS = ("cc", "cc0", "eavesdrop", "broadcast")
 
 
-def train_command(name: str, cc: int | None, seed: int, run_dir: Path) -> list[str]:
+def train_command(name: str, kind: str, seed: int, run_dir: Path) -> list[str]:
     factory, kwargs, flags = ENVS[name]
     env_args = [x for k, v in kwargs.items() for x in ("--env-arg", f"{k}={json.dumps(v)}")]
-    cc_flag = ["--comm-channels", str(cc)] if cc is not None else []
+    if kind in ("eavesdrop", "broadcast"):
+        flags = without(flags, "--hear")
+    if kind == "broadcast":
+        flags = [*without(flags, "--team"), "--team", f"all={ALL_AGENTS[name]}"]
+    cc_flag = ["--comm-channels", "0"] if kind == "cc0" else []
     return [*A3C2, "train", "--env", factory, *env_args, *flags, *cc_flag, "--seed", str(seed),
             "--out", str(run_dir), "--no-progress"]
+
+
+def without(flags: list[str], flag: str) -> list[str]:
+    """``flags`` less ``flag`` and its value."""
+    return [f for i, f in enumerate(flags) if f != flag and (i == 0 or flags[i - 1] != flag)]
+
+
+def good_return(name: str, evaluation: dict) -> float | None:
+    """The good team's greedy return: the sum of its groups' (None on envs without opponents)."""
+    if name not in GOOD:
+        return None
+    return float(sum(evaluation[f"return/group/{g}_mean"] for g in GOOD[name]))
 
 
 def train(cmd: list[str], run_dir: Path) -> float:
@@ -78,22 +116,25 @@ def random_policy(name: str, episodes: int) -> dict:
 def table(results: list[dict]) -> str:
     """Markdown: per env, the greedy return (mean +- std over seeds of the 100-episode means) with
     and without the channel, the random policy's, and the env steps and wall time per run."""
-    lines = ["| env | return CC=10 | return CC=0 | random | env steps per run | wall per run |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| env | return | kind | seeds | greedy return, mean ± std (se) | each seed | env steps per run | wall per run |",
+             "|---|---|---|---|---|---|---|---|"]
     for name in dict.fromkeys(r["env"] for r in results):
-        runs = {kind: [r for r in results if r["env"] == name and r["kind"] == kind] for kind in ("cc", "cc0")}
-        rand = [r for r in results if r["env"] == name and r["kind"] == "random"]
-
-        def ret(rs):
-            v = [r["eval"]["return_mean"] for r in rs]
-            return f"{np.mean(v):.2f} ± {np.std(v):.2f} ({', '.join(f'{x:.2f}' for x in v)})" if v else "-"
-
-        trained = runs["cc"] + runs["cc0"]
-        steps = f"{min(r['env_steps'] for r in trained):,} to {max(r['env_steps'] for r in trained):,}"
-        wall = f"{min(r['wall_s'] for r in trained):.0f} to {max(r['wall_s'] for r in trained):.0f} s"
-        lines.append(f"| {name} | {ret(runs['cc'])} | {ret(runs['cc0'])} | "
-                     f"{rand[0]['eval']['return_mean']:.2f} ± {rand[0]['eval']['return_std']:.2f} | {steps} | {wall} |")
+        for what in (["good team", "all agents"] if name in GOOD else ["all agents"]):
+            for kind in (*KINDS, "random"):
+                runs = [r for r in results if r["env"] == name and r["kind"] == kind]
+                if runs:
+                    lines.append(f"| {name} | {what} | {kind} | {row(name, what, runs)} |")
     return "\n".join(lines)
+
+
+def row(name: str, what: str, runs: list[dict]) -> str:
+    v = [good_return(name, r["eval"]) if what == "good team" else r["eval"]["return_mean"] for r in runs]
+    se = np.std(v, ddof=1) / np.sqrt(len(v)) if len(v) > 1 else float("nan")
+    trained = [r for r in runs if "env_steps" in r]
+    steps = f"{min(r['env_steps'] for r in trained):,} to {max(r['env_steps'] for r in trained):,}" if trained else "-"
+    wall = f"{min(r['wall_s'] for r in trained):.0f} to {max(r['wall_s'] for r in trained):.0f} s" if trained else "-"
+    return (f"{len(v)} | {np.mean(v):.2f} ± {np.std(v):.2f} ({se:.2f}) | {', '.join(f'{x:.2f}' for x in v)} "
+            f"| {steps} | {wall}")
 
 
 def main():
@@ -101,6 +142,7 @@ def main():
     ap.add_argument("--table", type=Path, default=None, help="only print the table of a results.jsonl")
     ap.add_argument("--envs", nargs="+", default=list(ENVS), choices=list(ENVS))
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--kinds", nargs="+", default=["cc", "cc0"], choices=KINDS)
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--out", type=Path, default=Path("runs/pettingzoo"))
     args = ap.parse_args()
@@ -108,11 +150,16 @@ def main():
         print(table([json.loads(line) for line in args.table.read_text().splitlines()]))
         return
     args.out.mkdir(parents=True, exist_ok=True)
+    results_file = args.out / "results.jsonl"
+    done = {(r["env"], r["kind"], r.get("seed")) for r in map(json.loads, results_file.read_text().splitlines())
+            } if results_file.is_file() else set()
     for seed in args.seeds:
         for name in args.envs:
-            for kind, cc in (("cc", None), ("cc0", 0)):
+            for kind in args.kinds:
+                if (name, kind, seed) in done:
+                    continue
                 run_dir = args.out / f"{name}-{kind}-s{seed}"
-                cmd = train_command(name, cc, seed, run_dir)
+                cmd = train_command(name, kind, seed, run_dir)
                 wall = train(cmd, run_dir)
                 result = {"env": name, "kind": kind, "seed": seed, "command": " ".join(cmd[2:]), "wall_s": wall,
                           "env_steps": env_steps(run_dir), "eval": evaluate(run_dir, args.episodes)}
@@ -120,6 +167,8 @@ def main():
                 with open(args.out / "results.jsonl", "a") as f:
                     f.write(json.dumps(result) + "\n")
     for name in args.envs:
+        if (name, "random", None) in done:
+            continue
         result = {"env": name, "kind": "random", "eval": random_policy(name, args.episodes)}
         print(json.dumps(result), flush=True)
         with open(args.out / "results.jsonl", "a") as f:

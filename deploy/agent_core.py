@@ -55,8 +55,9 @@ class LatencySamples:
 
 class AgentCore:
     def __init__(self, cfg: Config, team: TeamLayout, agent: int, policy: AgentPolicy, seed: int,
-                 greedy: bool = True):
+                 greedy: bool = True, hearing: np.ndarray | None = None):
         self.cfg, self.team, self.agent, self.policy, self.greedy = cfg, team, agent, policy, greedy
+        self.hearing = hearing  # [J, J] under --hear team (a3c2/teams.py), else None
         self.num_agents = len(team.agents)
         self.cc = cfg.model.comm_channels
         self.channel = Channel(cfg.channel, self.num_agents, self.cc, team.graph_roles)
@@ -103,7 +104,8 @@ class AgentCore:
         """Row of training's ``draw`` topology for this receiver, from the world's account of t - 1."""
         if self.cc == 0 or o.step == 0:
             return np.zeros(self.num_agents, bool)
-        return topology_mask(self.cfg.channel, self.num_agents, self._graph(o), 1)[0, self.agent] & o.prev_senders
+        allowed = topology_mask(self.cfg.channel, self.num_agents, self._graph(o), 1, self.hearing)
+        return allowed[0, self.agent] & o.prev_senders
 
     def _graph(self, o: Observation) -> np.ndarray | None:
         if o.prev_hears is None:
@@ -117,7 +119,7 @@ class AgentCore:
         receivers = np.zeros((1, self.num_agents), bool)
         receivers[0, self.agent] = True
         return draw(self.cfg.channel, self.rng, self.cc, self._graph(o), o.prev_senders[None].copy(), receivers,
-                    np.array([o.step > 0]))
+                    np.array([o.step > 0]), self.hearing)
 
     def _received_input(self, o: Observation, received: dict[int, Message]) -> torch.Tensor:
         j, r = self.num_agents, self.agent

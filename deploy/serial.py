@@ -8,6 +8,7 @@ import time
 from a3c2.config import Config
 from a3c2.seeding import stream_seed
 from a3c2.team_builder import EnvShape
+from a3c2.teams import hearing_mask
 from deploy.agent_core import AgentCore
 from deploy.messages import (Action, Message, decode_from_agent, decode_msg, decode_observation,
                              encode_action, encode_msg, encode_observation)
@@ -25,8 +26,9 @@ def run_serial(cfg: Config, params: dict, episodes: int, seed: int, greedy: bool
     team = layout_of(env, cfg)
     world = WorldCore(env, team, seed, miss_action)
     shape = EnvShape.probe(cfg)
-    agents = {j: AgentCore(cfg, team, j, policy_from_params(cfg, shape, j, params), stream_seed(seed, j), greedy)
-              for j in range(len(team.agents))}
+    hearing = hearing_mask(cfg, shape.teams(cfg))
+    agents = {j: AgentCore(cfg, team, j, policy_from_params(cfg, shape, j, params), stream_seed(seed, j), greedy,
+                           hearing) for j in range(len(team.agents))}
     run = WorldRun()
     start = time.monotonic()
     newest: dict[int, Message] = {}  # each sender's newest message, as a ring of size one keeps it

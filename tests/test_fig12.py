@@ -41,22 +41,65 @@ def test_final_window_of_a_run_short_of_its_budget_is_its_last_line(tmp_path):
 
 def test_a_baseline_gets_the_presets_env_arguments_and_discount(tmp_path):
     cmd = fig12.Run("pursuit", "qmix", 2, 100_000, tmp_path).command()
-    assert cmd[1:4] == [str(fig12.BASELINES_SCRIPT), "qmix", "--env"]
+    assert cmd[1:6] == [str(fig12.BASELINES_SCRIPT), "qmix", "--model", "mlp", "--env"]
     assert "--env-arg=num_agents=3" in cmd and "--set=experiment.gamma=0.95" in cmd
     assert cmd[cmd.index("--max-steps") + 1] == "100000" and cmd[cmd.index("--seed") + 1] == "2"
     listener = fig12.Run("mpe-speaker-listener", "maddpg", 1, 60_000, tmp_path).command()
     assert "--env-arg=builtin_comm=true" in listener  # the speaker's own words, as the paper's MADDPG had
 
 
-def test_a3c2_and_a3c_differ_only_by_the_channel(tmp_path):
-    a3c2 = fig12.Run("traffic", "a3c2", 1, 20_000, tmp_path).command()
-    a3c = fig12.Run("traffic", "a3c", 1, 20_000, tmp_path).command()
+@pytest.mark.parametrize("small", [True, False])
+def test_a3c2_and_a3c_differ_only_by_the_channel(tmp_path, small):
+    a3c2 = fig12.Run("traffic", "a3c2", 1, 20_000, tmp_path, small=small).command()
+    a3c = fig12.Run("traffic", "a3c", 1, 20_000, tmp_path, small=small).command()
     assert a3c2[a3c2.index("train") + 1:][:2] == ["--preset", "traffic"]
     assert [x for x in a3c if x not in a3c2] == ["--comm-channels", "0", str(tmp_path / "traffic-a3c-s1")]
-    assert all(flag in a3c2 for flag in fig12.A3C2_SMALL_BUDGET)
+    # the small budgets' short rollouts; at the preset budgets the preset as it is
+    assert all(flag in a3c2 for flag in fig12.A3C2_SMALL_BUDGET) == small
+
+
+def test_preset_budgets_are_the_presets_or_five_million_env_steps():
+    assert fig12.budget_of("traffic", "preset", None) == 5_000_000  # its preset trains 2M
+    assert fig12.budget_of("hidden-reward", "preset", None) == 24_000_000
+    assert fig12.budget_of("hidden-reward", "small", None) == 100_000
+    assert fig12.budget_of("pursuit", "preset", 1234) == 1234
+
+
+def test_a_recurrent_baseline_runs_benchmarl_with_the_gru_and_a_time_limit(tmp_path):
+    cmd = fig12.Run("navigation", "mappo-gru", 1, 10_000_000, tmp_path, max_time=600).command()
+    assert cmd[2:5] == ["mappo", "--model", "gru"]
+    assert cmd[cmd.index("--max-time") + 1] == "600"
+    assert fig12.label("mappo-gru") == "MAPPO (GRU)" and fig12.label("qmix") == "QMIX"
+    assert fig12.Run("navigation", "mappo", 1, 100, tmp_path).command()[2:5] == ["mappo", "--model", "mlp"]
+
+
+def write_timed(run_dir: Path, rows) -> None:
+    """metrics.jsonl from (time, env_steps, episodes in the window, return)."""
+    run_dir.mkdir(parents=True)
+    (run_dir / "metrics.jsonl").write_text("".join(
+        json.dumps({"time": t, "env_steps": n, "episodes_in_interval": e, "return_mean": r}) + "\n"
+        for t, n, e, r in rows))
+
+
+def test_checkpoints_read_the_return_at_equal_steps_and_at_equal_wall_time(tmp_path):
+    # budget 1000 env steps; A3C2 took 100 s
+    write_timed(tmp_path / "r", [(5, 100, 2, 1.0), (10, 200, 0, None), (45, 500, 1, 4.0), (50, 500, 3, 6.0),
+                                 (95, 950, 1, 9.0), (100, 1000, 1, 7.0), (200, 1000, 2, 8.0)])
+    points = fig12.checkpoints({"run": str(tmp_path / "r"), "budget": 1000}, a3c2_wall=100.0)
+    assert points["steps"] == [1.0, pytest.approx((4.0 + 3 * 6.0) / 4), pytest.approx((9.0 + 7.0 + 2 * 8.0) / 4)]
+    assert points["time"] == [1.0, pytest.approx((4.0 + 3 * 6.0) / 4), 8.0]
+    assert fig12.checkpoints({"run": str(tmp_path / "r"), "budget": 1000}, None)["time"] == [None, None, None]
+
+
+def test_the_lead_is_the_difference_of_seed_means_in_standard_errors():
+    ours = fig12.stats([3.0, 5.0])  # mean 4, se 1
+    theirs = fig12.stats([1.0, 1.0, 1.0, 1.0])  # mean 1, se 0
+    assert fig12.lead(ours, theirs) == pytest.approx(3.0)
+    assert fig12.lead(fig12.stats([4.0]), theirs) is None  # one seed has no standard error
 
 
 def test_each_suite_gets_its_own_baselines():
-    assert fig12.algorithms_for("navigation", None) == ["qmix", "vdn", "mappo", "ippo", "a3c2", "a3c"]
+    assert fig12.algorithms_for("navigation", None) == ["qmix", "vdn", "mappo", "ippo", "qmix-gru", "vdn-gru",
+                                                        "mappo-gru", "ippo-gru", "a3c2", "a3c"]
     assert fig12.algorithms_for("mpe-spread", None) == ["maddpg", "iddpg", "a3c2", "a3c"]
     assert fig12.algorithms_for("mpe-spread", ["mappo", "a3c"]) == ["a3c"]

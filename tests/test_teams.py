@@ -285,3 +285,40 @@ def test_training_logs_and_eval_prints_the_return_per_team(tmp_path):
     res = CliRunner().invoke(main, ["eval", str(tmp_path / "duel"), "--episodes", "4"])
     assert res.exit_code == 0, res.output
     assert "  team adversary return: " in res.output and "  team prey return: " in res.output
+
+
+# --- a private channel: --hear team -------------------------------------------------------------
+
+def test_hear_team_keeps_every_message_inside_its_team():
+    from a3c2.channel import draw, topology_mask
+    from a3c2.teams import hearing_mask
+
+    cfg = tiny_config(hear="team")
+    teams = Teams(("good", "eve"), ((0, 1), (2,)), FLAG)
+    hearing = hearing_mask(cfg, teams)
+    assert hearing.tolist() == [[True, True, False], [True, True, False], [False, False, True]]
+    mask = topology_mask(cfg.channel, 3, None, 2, hearing)
+    assert mask[0].tolist() == [[False, True, False], [True, False, False], [False, False, False]]
+    alive = np.ones((2, 3), bool)
+    drawn = draw(cfg.channel, np.random.default_rng(0), 2, None, alive, alive, np.ones(2, bool), hearing)
+    assert drawn.delivered[:, 2].sum() == 0 and drawn.delivered[:, :2, 2].sum() == 0  # eve hears nothing, says nothing
+    assert drawn.attempted == 4  # 0 -> 1 and 1 -> 0 in each of the two copies
+    assert hearing_mask(tiny_config(), teams) is None  # --hear all: the topology alone
+
+
+def test_a_private_channel_trains_and_eval_and_deploy_keep_it(tmp_path):
+    from a3c2 import api
+    from deploy.serial import run_serial
+    from a3c2.run_dir import load_run
+
+    cfg = api.make_config(env="mpe-tag-duel", preset=None, max_steps=1500, envs_per_worker=4, workers=1, t_max=5,
+                          log_interval=0.2, comm_channels=2, hear="team")
+    api.train(cfg, tmp_path / "duel")
+    saved, params, _ = load_run(tmp_path / "duel")
+    assert saved.channel.hear == "team"
+    res = CliRunner().invoke(main, ["eval", str(tmp_path / "duel"), "--episodes", "4", "--json"])
+    assert res.exit_code == 0, res.output
+    # deployed, the prey neither hears the predators nor is heard: each step after an episode's
+    # first, 3 predators hear 2 others each (and not 4 agents 3 others, as --hear all would)
+    deployed = run_serial(saved, params, episodes=2, seed=1)
+    assert deployed["channel"]["messages_attempted"] == (deployed["steps"] - 2) * 3 * 2 > 0

@@ -8,10 +8,15 @@ Install (a venv of its own; the "baselines" extra and constraints-baselines.txt)
     .venv-baselines/bin/pip install -c constraints.txt -c constraints-baselines.txt -e '.[baselines]'
 
 Run: ``python benchmarks/baselines.py mappo --env hidden-reward --max-steps 200000 --seed 1
---out runs/mappo-hr-1``, then ``a3c2 plot runs/hidden-reward runs/mappo-hr-1 --out fig.png``.
+--out runs/mappo-hr-1`` (``--model gru`` for a recurrent layer, ``--max-time S`` to stop early),
+then ``a3c2 plot runs/hidden-reward runs/mappo-hr-1 --out fig.png``.
 
-How each env meets BenchMARL (the route: a BenchMARL ``TaskClass`` whose env is TorchRL's
-``PettingZooWrapper`` around our ParallelEnv, ``envs.make(name, **kwargs)``):
+How each env meets BenchMARL: a BenchMARL ``TaskClass`` (task.py) whose env is, by default, one
+batched TorchRL env over the native core (batched_env.py: ``batch_size=[B]``, one numpy step for
+all B copies, with the conventions of team_arrays.py), or, for envs without a native core (the
+mpe2 backend, ``package.module:factory`` envs) and as the reference the batched env is tested
+against, TorchRL's ``PettingZooWrapper`` around our ParallelEnv (``envs.make(name, **kwargs)``),
+one copy per env. Both routes show an env the same way:
 
 - Fixed team (fixed_team.py). BenchMARL stacks a group's agents into one tensor, and TorchRL's
   wrapper resets a parallel env as soon as any agent is done. Every env is therefore shown as a

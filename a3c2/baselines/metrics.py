@@ -24,15 +24,21 @@ from a3c2.run_log import RunLog
 from a3c2.service import WorkerReport
 
 
+class TimeBudgetSpent(Exception):
+    """Raised after the batch that used up ``max_time``: BenchMARL has no time limit of its own,
+    and an exception is the one way out of its loop (it closes the experiment and re-raises)."""
+
+
 class MetricsWriter(Callback):
-    def __init__(self, out_dir: Path, log_interval: float):
+    def __init__(self, out_dir: Path, log_interval: float, max_time: float = 0.0):
         super().__init__()
         self.out_dir = Path(out_dir)
         self.log_interval = log_interval
+        self.max_time = max_time
 
     def __getstate__(self):
         # BenchMARL pickles its callbacks with the experiment's config: leave out the live parts.
-        return {"out_dir": self.out_dir, "log_interval": self.log_interval}
+        return {"out_dir": self.out_dir, "log_interval": self.log_interval, "max_time": self.max_time}
 
     def start(self) -> None:
         """Open the log and start the clock (right before ``Experiment.run``)."""
@@ -59,17 +65,21 @@ class MetricsWriter(Callback):
         for key, value in training_td.items():
             if isinstance(key, str) and (key.startswith("loss") or key == "grad_norm"):
                 self._losses.setdefault(f"benchmarl/{group}/{key}", []).append(float(value.float().mean()))
+        last_group = group == list(self.experiment.train_group_map)[-1]
+        if last_group and self.max_time and time.monotonic() - self._started >= self.max_time:
+            raise TimeBudgetSpent()
 
-    def finish(self) -> dict:
-        """Write the last line (unless nothing happened since the previous one), close the log and
-        return the last line written."""
+    def finish(self, cut: bool = False) -> dict:
+        """Write the last line (unless nothing happened since the previous one), close the log,
+        write timing.json (``cut``: stopped by ``max_time`` before the budget) and return the last
+        line written."""
         episodes_before = self._log.episodes
         steps = self._report()
         if steps or self._log.episodes > episodes_before or not self._lines:
             self._flush()
         self._log.close()
         wall = time.monotonic() - self._started
-        timing = {**self._spent, "wall_s": wall, "env_steps": self._log.env_steps}
+        timing = {**self._spent, "wall_s": wall, "env_steps": self._log.env_steps, "cut": cut}
         (self.out_dir / "timing.json").write_text(json.dumps(timing, indent=2))
         return self._log.last_line
 

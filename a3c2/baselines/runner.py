@@ -25,7 +25,7 @@ from benchmarl.models.mlp import MlpConfig
 
 import envs
 
-from .metrics import MetricsWriter
+from .metrics import MetricsWriter, TimeBudgetSpent
 from .task import ROUTES, VARYING_TEAMS, A3C2EnvTask, default_route
 
 ALGORITHMS = {"mappo": MappoConfig, "ippo": IppoConfig, "qmix": QmixConfig, "vdn": VdnConfig,
@@ -101,6 +101,9 @@ class BaselineRun:
     """Seconds between metrics lines."""
     overrides: dict = field(default_factory=dict)
     """{"experiment.lr": 1e-3, "algorithm.entropy_coef": 0.01, "model.num_cells": [128, 128], ...}"""
+    max_time: float = 0.0
+    """Seconds of training after which the run stops at the end of a batch (0: none); timing.json
+    then says ``"cut": true``."""
     model: str = "mlp"
     """One of MODELS: "mlp", or "gru" (a recurrent layer before the MLP)."""
     route: str | None = None
@@ -118,6 +121,8 @@ def configs(run: BaselineRun):
         raise BaselineError(f"unknown algorithm {run.algorithm!r}; known: {', '.join(ALGORITHMS)}")
     if run.max_steps < 1:
         raise BaselineError(f"--max-steps must be >= 1, got {run.max_steps}")
+    if run.max_time < 0:
+        raise BaselineError(f"--max-time must be >= 0, got {run.max_time}")
     if run.model not in MODELS:
         raise BaselineError(f"unknown model {run.model!r}; known: {', '.join(MODELS)}")
     if run.route is not None and run.route not in ROUTES:
@@ -166,7 +171,8 @@ def config_json(run: BaselineRun, experiment, algorithm, model, continuous_actio
     return {
         "preset": f"benchmarl-{run.algorithm}" + ("" if run.model == "mlp" else f"-{run.model}"),
         "env": {"name": run.env, "kwargs": run.env_kwargs},
-        "train": {"seed": run.seed, "max_steps": run.max_steps, "log_interval": run.log_interval},
+        "train": {"seed": run.seed, "max_steps": run.max_steps, "max_time": run.max_time,
+                  "log_interval": run.log_interval},
         "benchmarl": {
             "algorithm": run.algorithm,
             "algorithm_config": _plain(algorithm),
@@ -195,7 +201,7 @@ def run_baseline(run: BaselineRun) -> dict:
         raise BaselineError(f"unknown environment {run.env!r}; known: {', '.join(envs.names())}")
     (run.out / "benchmarl").mkdir(parents=True, exist_ok=True)
     task = A3C2EnvTask(run.env, {"kwargs": dict(run.env_kwargs), "route": run.chosen_route})
-    writer = MetricsWriter(run.out, run.log_interval)
+    writer = MetricsWriter(run.out, run.log_interval, run.max_time)
     experiment = Experiment(task=task, algorithm_config=algorithm_cfg, model_config=model_cfg,
                             seed=run.seed, config=experiment_cfg, callbacks=[writer])
     config = config_json(run, experiment_cfg, algorithm_cfg, model_cfg, experiment.continuous_actions)
@@ -203,5 +209,9 @@ def run_baseline(run: BaselineRun) -> dict:
     task.sink.drain()  # nothing from building the envs counts
     task.sink.agent_steps = 0
     writer.start()
-    experiment.run()
+    try:
+        experiment.run()
+    except TimeBudgetSpent:
+        print(f"stopped after --max-time {run.max_time:g} s, short of --max-steps {run.max_steps}", flush=True)
+        return writer.finish(cut=True)
     return writer.finish()

@@ -16,6 +16,7 @@ from a3c2.cli.errors import user_errors
 from a3c2.cli.options import apply_flags, checked_run_name, deploy_options, fault_options, zenoh_options
 from a3c2.config import Config, ConfigError, DeployConfig, channel_overrides, deployment_from_file
 from a3c2.team_builder import EnvShape
+from a3c2.teams import hearing_mask
 from a3c2.run_dir import load_run
 from a3c2.trained_team import team_from_run
 from a3c2.transport import TransportError
@@ -167,8 +168,10 @@ def agent_command(agent_id, run_dir, run, connect, listen, zenoh_config, config_
     team = team_layout(cfg)
     with user_errors(ValueError, ConfigError):
         agent = team.resolve(agent_id)
-        policy = load_agent_policy(run_dir, cfg, EnvShape.probe(cfg), agent)
-    core = AgentCore(cfg, team, agent, policy, stream_seed(opts.seed, agent), greedy=not opts.sample)
+        shape = EnvShape.probe(cfg)
+        policy = load_agent_policy(run_dir, cfg, shape, agent)
+    core = AgentCore(cfg, team, agent, policy, stream_seed(opts.seed, agent), greedy=not opts.sample,
+                     hearing=hearing_mask(cfg, shape.teams(cfg)))
     if not listen and zenoh_config is None:
         listen = [AGENT_DEFAULT_LISTEN]
     node = AgentNode(core, NodeOptions(run=run, connect=list(connect), listen=list(listen), config_file=zenoh_config,

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import sys
+import types
 from contextlib import closing
 from pathlib import Path
 
@@ -22,23 +24,44 @@ from envs import contract, imported
 __all__ = ["make_config", "train", "evaluate", "load_policy", "env_path", "TeamPolicy"]
 
 def env_path(env) -> str:
-    """``"package.module:factory"`` for a factory given as a callable (or the path itself)."""
+    """The name a run records ``env`` by: a path as given; a callable by its import path where it
+    has one (``importable_path``), else by a name for this process only
+    (``envs.imported.in_process_name``: a lambda or a ``functools.partial`` trains in threads and
+    evaluates here, but worker processes and a later ``a3c2 eval`` cannot build it)."""
     if isinstance(env, str):
         return env
-    module, qualname = getattr(env, "__module__", None), getattr(env, "__qualname__", None)
-    if not module or not qualname or "<" in qualname:
-        raise ConfigError(f"{env!r} cannot be imported by name (a lambda, a partial or a function defined in "
-                          "another); give a module-level function or class, or 'package.module:factory'")
-    path = f"{module}{imported.SEPARATOR}{qualname}"
-    if imported.load_factory(path) is not env:
-        raise ConfigError(f"{path} does not import as {env!r}; give 'package.module:factory'")
-    return path
+    if not callable(env):
+        raise ConfigError(f"env must be 'package.module:factory' or a callable that returns a PettingZoo "
+                          f"ParallelEnv, got {type(env).__name__} {env!r:.40}")
+    return importable_path(env) or imported.in_process_name(env)
+
+
+def importable_path(factory) -> str | None:
+    """``"module:name"`` that imports as ``factory`` itself, or None. Its own module and name first;
+    else a loaded module that binds it, because PettingZoo's ``parallel_env`` is a closure made in
+    pettingzoo.utils.conversions that only the env's module (mpe2.simple_crypto_v3) names. Of
+    several such modules the shortest name wins, one the running script (__main__) binds last."""
+    module, qualname = getattr(factory, "__module__", None), getattr(factory, "__qualname__", None)
+    if module and qualname and "<" not in qualname and _imports_as(f"{module}{imported.SEPARATOR}{qualname}", factory):
+        return f"{module}{imported.SEPARATOR}{qualname}"
+    found = [(name == "__main__", name.count("."), name, attr)
+             for name, mod in list(sys.modules.items()) if isinstance(mod, types.ModuleType)
+             for attr, value in list(getattr(mod, "__dict__", {}).items()) if value is factory]
+    return f"{min(found)[2]}{imported.SEPARATOR}{min(found)[3]}" if found else None
+
+
+def _imports_as(path: str, factory) -> bool:
+    try:
+        return imported.load_factory(path) is factory
+    except envs.EnvSpecError:
+        return False
 
 
 def make_config(env=None, preset: str | None = None, env_kwargs: dict | None = None, paper: bool = False,
                 **fields) -> Config:
     """The checked config of a run: the preset's values (``a3c2 presets``), or the generic row of
-    presets.toml for ``env`` without a preset, on ``env`` where given, with ``env_kwargs`` for its
+    presets.toml for ``env`` without a preset, on ``env`` where given (``"package.module:factory"``
+    or a callable that returns a ParallelEnv: ``env_path`` says how it is recorded), with ``env_kwargs`` for its
     factory and any config field by name on top (``comm_channels=0``, ``max_steps=...``,
     ``lr=...``, ``p_loss=...``, ``teams={"good": ["alice_0", "bob_0"]}``: the fields of
     ``a3c2.config``). The environment is built and checked once; a bad one is an
@@ -55,7 +78,8 @@ def make_config(env=None, preset: str | None = None, env_kwargs: dict | None = N
 
 
 def train(cfg: Config, out=None, processes: bool = False, progress: bool = False) -> dict:
-    """Train to the config's step or time limit; returns the last metrics line. ``out`` (a new or
+    """Train to the config's step or time limit; returns the last metrics line, with
+    ``stop_reason`` (why it stopped: ``a3c2/run_budget.py``). ``out`` (a new or
     empty directory) receives what ``a3c2 train`` writes: config.json, metrics, checkpoint.
 
     ``processes=False``: the server core and ``cfg.train.workers`` worker loops as threads of this
@@ -73,6 +97,10 @@ def train(cfg: Config, out=None, processes: bool = False, progress: bool = False
     if cfg.env.name.startswith(f"__main__{imported.SEPARATOR}"):
         raise ConfigError(f"{cfg.env.name}: worker processes cannot import a factory of the running script "
                           "(__main__); put it in a module and give 'package.module:factory'")
+    if imported.is_in_process(cfg.env.name):
+        raise ConfigError(f"{cfg.env.name}: worker processes cannot build a callable that has no import path "
+                          "(a lambda, a partial, a closure); give make_config 'package.module:factory', a "
+                          "module-level function or class, with env_kwargs for its arguments")
     require_new(out, "choose a new out directory")
     return run_processes(cfg, out, progress)
 

@@ -186,9 +186,11 @@ class TrainConfig:
     envs_per_worker: int = 64
     """B, vectorized environment copies per worker"""
     max_steps: int = 2_000_000
-    """stop after this many env steps (all workers together)"""
+    """stop after this many env steps (all workers together); 0: no step cap, the run stops at
+    max_time (which it then needs)"""
     max_time: float = 0.0
-    """stop after this many seconds (0: no limit)"""
+    """stop after this many seconds (0: no limit); beside max_steps (a preset has one), the first
+    limit reached stops the run"""
     seed: int = 0
     """base seed of every random stream (a3c2/seeding.py: worker k uses seed + 1000 (k + 1))"""
     log_interval: float = 5.0
@@ -201,6 +203,17 @@ class TrainConfig:
     """worker processes send each push while the next rollout runs (hides the round trip, one
     more version of staleness); the in-process trainer never does: there the server core would
     compete with the rollout for the interpreter lock"""
+
+
+def check_budget(t: TrainConfig) -> None:
+    """A run needs a limit: a step budget, a time budget or both (``a3c2/run_budget.py``)."""
+    if t.max_steps < 0:
+        raise ConfigError(f"--max-steps must be >= 0 (0: no step cap, with --max-time), got {t.max_steps}")
+    if t.max_steps == 0 and not t.max_time:
+        raise ConfigError("--max-steps 0 (no step cap) needs --max-time SECONDS: give the run a step or a time budget")
+    if t.max_steps == 0 and t.lr_schedule == "linear":
+        raise ConfigError("--lr-schedule linear falls to 0 at --max-steps: give a step budget (--max-steps N) "
+                          "or --lr-schedule constant")
 
 
 # The sections whose fields are the training flags and the keys of a preset row. No field name
@@ -240,9 +253,10 @@ class Config:
         c.teams = checked_teams(c.teams)
         if not 0.0 <= t.gamma <= 1.0:
             raise ConfigError(f"gamma must be in [0, 1], got {t.gamma}")
-        for name in ("lr", "t_max", "workers", "envs_per_worker", "max_steps"):
+        for name in ("lr", "t_max", "workers", "envs_per_worker"):
             if getattr(t, name) <= 0:
                 raise ConfigError(f"{name} must be > 0, got {getattr(t, name)}")
+        check_budget(t)
         if t.comm_lr_scale < 0:
             raise ConfigError(f"--comm-lr-scale must be >= 0, got {t.comm_lr_scale}")
         if t.max_time < 0 or t.max_grad_norm <= 0 or t.entropy_beta < 0:

@@ -20,9 +20,10 @@ from a3c2.episode_stats import EpisodeStats
 from a3c2.service import WorkerReport
 
 class RunLog:
-    """A run's counters, its metrics.jsonl and its progress line, fed by the workers' reports."""
+    """A run's counters, its metrics.jsonl and its progress line, fed by the workers' reports
+    (``max_steps`` sizes the progress bar; None: no step cap, the bar counts without a total)."""
 
-    def __init__(self, out_dir: Path | None, max_steps: int, hparams: dict | None = None, progress: bool = True,
+    def __init__(self, out_dir: Path | None, max_steps: int | None, hparams: dict | None = None, progress: bool = True,
                  env_steps: int = 0, agent_steps: int = 0, episodes: int = 0, on_line=None):
         self.out_dir = out_dir
         self.on_line = on_line

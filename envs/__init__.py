@@ -21,7 +21,7 @@ from envs.imported import EnvSpecError
 from envs.registry import ENTRIES, MPE2, NATIVE, UnknownEnvError, entry
 from envs.vector import NativeVecEnv, ParallelVecEnv, VecEnv, VecStep
 
-__all__ = ["make", "make_vec", "native_core", "has_native_core", "names", "EnvSpecError", "UnknownEnvError",
+__all__ = ["make", "make_vec", "agent_spaces", "native_core", "has_native_core", "names", "EnvSpecError", "UnknownEnvError",
            "VecEnv", "VecStep"]
 
 
@@ -65,6 +65,19 @@ def make_vec(name: str, num_envs: int, seed: int | None = None, backend: str | N
         return NativeVecEnv(core, seed=seed)
     cls = e.load_mpe2()
     return ParallelVecEnv(lambda: cls(**kwargs), num_envs, seed=seed, name=name)
+
+
+def agent_spaces(name: str, backend: str | None = None, **kwargs) -> dict:
+    """{agent: (observation space, action space)} of the env ``make`` builds, read before an
+    imported env is checked (``a3c2 check-env`` describes one that training would refuse)."""
+    if imported.is_import_path(name):
+        _no_backend(name, backend)
+        return imported.agent_spaces(name, **kwargs)
+    env = make(name, backend, **kwargs)
+    try:
+        return {a: (env.observation_space(a), env.action_space(a)) for a in env.possible_agents}
+    finally:
+        env.close()
 
 
 def native_core(name: str, num_envs: int, **kwargs):

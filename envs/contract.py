@@ -44,6 +44,13 @@ def roles(env, num_agents: int) -> tuple[str, ...]:
     return tuple(getattr(env, "roles", None) or ["agent"] * num_agents)
 
 
+def roles_source(env) -> str:
+    """Where ``roles(env)`` come from, as ``a3c2 check-env`` names it."""
+    if getattr(env, "roles", None) is None:
+        return "none declared: every agent one role"
+    return str(getattr(env, "roles_source", DECLARED))
+
+
 def restricts_hearing(env) -> bool:
     return hasattr(env, "communication_graph") and bool(getattr(env, "has_graph", False))
 

@@ -6,8 +6,9 @@
 fast on big environments); ``make_vec`` builds B copies in ``envs.vector.ParallelVecEnv``, the
 generic vectorized form (it steps the copies one by one in Python).
 
-What A3C2 takes: ``Box`` observations of any shape (flattened to one vector per agent) and
-``Discrete`` actions; agents may join and leave during an episode (PettingZoo's ``agents``);
+What A3C2 takes: ``Box`` observations of any shape up to ``MAX_OBS_VALUES`` values (flattened to
+one vector per agent; larger ones, images, are refused: ``large_observation``) and ``Discrete``
+actions; agents may join and leave during an episode (PettingZoo's ``agents``);
 an optional ``communication_graph()`` (receiver -> the senders it hears) restricts hearing under
 ``--topology local``; an optional ``state()`` serves ``--centralized-critic``; an optional
 ``teams()`` ({name: [agent names]}) says who shares credit through the channel, else the teams are
@@ -16,12 +17,17 @@ get their own parameter groups (``ImportedParallelEnv.roles``). Continuous actio
 
 A name that cannot be imported, is not callable, does not return a ParallelEnv or returns one
 with spaces A3C2 cannot train on is an ``EnvSpecError`` with a one-line message.
+
+A factory that has no import path (a lambda, a ``functools.partial``, a closure) can be named for
+this process only: ``in_process_name(factory)`` gives it a name under ``IN_PROCESS`` that
+``load_factory`` finds here and nowhere else (worker processes, a later ``a3c2 eval``).
 """
 
 from __future__ import annotations
 
 import importlib
 import os
+import re
 import sys
 
 import numpy as np
@@ -33,6 +39,19 @@ from envs.registry import UnknownEnvError
 from envs.vector import ParallelVecEnv
 
 SEPARATOR = ":"
+# The module part of the names ``in_process_name`` gives: no module is called that, so such a name
+# never imports by accident in a process that did not register it.
+IN_PROCESS = "<in-process>"
+_in_process: dict[str, object] = {}
+
+# a3c2 has no convolutional encoder: a flattened observation feeds every first-layer unit of an
+# agent's actor (20 x size_x units), critic (20 x) and communication network (10 x). Above this
+# many values (an 84 x 84 grey frame has 7,056; a 280 x 480 RGB frame 403,200) the first layers
+# alone cost millions of weights per group and the run is memory- and time-bound, not learning.
+MAX_OBS_VALUES = 10_000
+# First-layer units per observation value at the generic preset's size_x = 4 (50 x size_x), the
+# count the refusal quotes (tests/test_env_check.py keeps it equal to a3c2's networks).
+FIRST_LAYER_UNITS = 200
 
 
 class EnvSpecError(UnknownEnvError):
@@ -43,8 +62,30 @@ def is_import_path(name: str) -> bool:
     return SEPARATOR in name
 
 
+def in_process_name(factory) -> str:
+    """A name for ``factory`` that ``load_factory`` resolves in this process only (the same name
+    for the same object, so configs built twice from one factory agree)."""
+    for name, known in _in_process.items():
+        if known is factory:
+            return name
+    label = re.sub(r"[^A-Za-z0-9_.<>-]", "_", getattr(factory, "__qualname__", None) or type(factory).__name__)
+    name = f"{IN_PROCESS}{SEPARATOR}{label}#{len(_in_process) + 1}"
+    _in_process[name] = factory
+    return name
+
+
+def is_in_process(path: str) -> bool:
+    return path.startswith(f"{IN_PROCESS}{SEPARATOR}")
+
+
 def load_factory(path: str):
     """The callable that ``"package.module:factory"`` names (``factory`` may be dotted)."""
+    if is_in_process(path):
+        if path not in _in_process:
+            raise EnvSpecError(f"environment {path!r} was a Python callable given to a3c2.api in another process "
+                               "and lives only there; to use the run here, give make_config an import path "
+                               "'package.module:factory' (a module-level function or class)")
+        return _in_process[path]
     module_name, _, attr = path.partition(SEPARATOR)
     if not module_name or not attr or SEPARATOR in attr:
         raise EnvSpecError(f"environment {path!r}: expected 'package.module:factory'")
@@ -74,12 +115,46 @@ def build(path: str, kwargs: dict) -> "ImportedParallelEnv":
     except Exception as e:  # bad arguments (TypeError) or anything the user's constructor raises
         raise EnvSpecError(f"environment {path!r} failed with arguments {kwargs}: {type(e).__name__}: {e}") from None
     if isinstance(env, AECEnv):
-        raise EnvSpecError(f"environment {path!r} returned an AECEnv; give its parallel_env (or wrap it with "
-                           "pettingzoo.utils.conversions.aec_to_parallel)")
+        raise EnvSpecError(aec_advice(path, env))
     if not isinstance(env, ParallelEnv):
         raise EnvSpecError(f"environment {path!r} returned {type(env).__name__} {env!r:.40}, "
                            "not a PettingZoo ParallelEnv")
     return ImportedParallelEnv(env, path)
+
+
+def aec_advice(path: str, env: AECEnv) -> str:
+    """Why an AECEnv is refused and what to do, by whether its agents can act at once: PettingZoo's
+    ``aec_to_parallel`` asserts ``metadata["is_parallelizable"]`` and fails on turn-based games."""
+    if (getattr(env, "metadata", None) or {}).get("is_parallelizable", False):
+        return (f"environment {path!r} returned an AECEnv; give its parallel_env (PettingZoo's module-level "
+                "parallel_env), or wrap it: pettingzoo.utils.conversions.aec_to_parallel(env)")
+    return (f"environment {path!r} returned an AECEnv that is not parallelizable (a turn-based game: its "
+            "metadata says is_parallelizable False, and aec_to_parallel refuses it); A3C2 steps every live agent "
+            "at once, so it needs a ParallelEnv whose agents all act each step (turn-based games are not supported)")
+
+
+def agent_spaces(path: str, **kwargs) -> dict:
+    """{agent: (observation space, action space)} as the factory's env declares them, read before
+    ``check`` (so that an env ``check`` refuses can still be described)."""
+    env = build(path, kwargs)
+    try:
+        return {a: (env.observation_space(a), env.action_space(a)) for a in env.possible_agents}
+    finally:
+        env.close()
+
+
+def large_observation(name: str, agent: str, space: spaces.Box) -> str | None:
+    """The one line that refuses an observation too large to flatten into an MLP's input, or None."""
+    values = int(np.prod(space.shape))
+    if values <= MAX_OBS_VALUES:
+        return None
+    kind = "an image" if len(space.shape) == 3 else "a large array"
+    return (f"environment {name!r}: agent {agent!r} observes {kind}, a Box of shape {tuple(space.shape)} "
+            f"({values:,} values, over a3c2's limit of {MAX_OBS_VALUES:,}); a3c2 has no convolutional encoder, "
+            f"and flattened, the networks' first layers would need {values * FIRST_LAYER_UNITS:,} weights per "
+            f"parameter group (at size_x 4, the generic preset: {FIRST_LAYER_UNITS} units per value); wrap the "
+            "env to give a feature vector, or downsample it (e.g. supersuit.resize_v1 and "
+            "supersuit.color_reduction_v0, which wrap a ParallelEnv)")
 
 
 def make(path: str, **kwargs) -> "ImportedParallelEnv":
@@ -96,9 +171,9 @@ def make_vec(path: str, num_envs: int, seed: int | None = None, **kwargs):
 
 
 def check(env: "ImportedParallelEnv") -> None:
-    """What training relies on: fixed agents, Box observations and Discrete actions per agent,
-    the same spaces after reset, and reset returning an observation of the right size for every
-    live agent. Resets ``env`` once."""
+    """What training relies on: fixed agents, Box observations (of at most MAX_OBS_VALUES values)
+    and Discrete actions per agent, the same spaces after reset, and reset returning an
+    observation of the right size for every live agent. Resets ``env`` once."""
     name = env.path
     agents = list(env.possible_agents)
     if not agents:
@@ -112,6 +187,9 @@ def check(env: "ImportedParallelEnv") -> None:
             raise EnvSpecError(f"environment {name!r}: agent {a!r} observes a {type(obs_space).__name__} space; "
                                "A3C2 takes Box observations of any shape (flatten Dict/Tuple spaces in the env, "
                                "e.g. with gymnasium.spaces.flatten)")
+        too_large = large_observation(name, a, obs_space)
+        if too_large:
+            raise EnvSpecError(too_large)
         if not isinstance(act_space, spaces.Discrete):
             raise EnvSpecError(f"environment {name!r}: agent {a!r} acts in a {type(act_space).__name__} space; "
                                "A3C2 takes Discrete actions (continuous actions are not supported)")
@@ -140,6 +218,8 @@ def check(env: "ImportedParallelEnv") -> None:
 
 # What the warnings say of teams found by ``ImportedParallelEnv.teams`` rather than declared.
 BY_PREFIX = "by agent-name prefix"
+# And what `a3c2 check-env` says of roles found by ``ImportedParallelEnv.roles``.
+BY_KIND = "by agent-name prefix, split where spaces differ"
 
 
 class ImportedParallelEnv(ParallelEnv):
@@ -194,6 +274,10 @@ class ImportedParallelEnv(ParallelEnv):
             spaces_of.setdefault(kind, set()).add((shape, n))
         return tuple(kind if len(spaces_of[kind]) == 1 else f"{kind}_obs{'x'.join(map(str, shape)) or '1'}_act{n}"
                      for kind, shape, n in kinds)
+
+    @property
+    def roles_source(self) -> str:
+        return contract.DECLARED if getattr(self.env, "roles", None) is not None else BY_KIND
 
     def teams(self) -> dict[str, list[str]]:
         """The env's own ``teams()`` if it has one, else one team per agent kind (its name without

@@ -17,6 +17,7 @@ from tqdm import tqdm
 from a3c2.keys import RunKeys
 from a3c2.protocol import training as protocol
 from a3c2.protocol.control import encode_stop
+from a3c2.run_budget import STOPPED_BY_USER, limit_reached, step_cap
 from a3c2.run_log import RunLog
 from a3c2.wire import WireError
 from parameter_server.checkpointing import write_checkpoint
@@ -34,7 +35,7 @@ class ParameterServerProcess:
         cfg = core.cfg
         counters = counters or {}
         self.core, self.session, self.keys, self.out = core, session, RunKeys(run), out
-        self.log = RunLog(out, cfg.train.max_steps, cfg.to_dict(), progress,
+        self.log = RunLog(out, step_cap(cfg.train), cfg.to_dict(), progress,
                           **{name: int(counters.get(name, 0)) for name in ("env_steps", "agent_steps", "episodes")})
         core.follow_progress(self.log.env_steps)  # a resumed run's first pushes already get its lr
         self.requests: queue.Queue = queue.Queue()
@@ -73,7 +74,7 @@ class ParameterServerProcess:
         try:
             reason = self._watch()
         except KeyboardInterrupt:
-            reason = "interrupted"
+            reason = STOPPED_BY_USER
         try:
             self._shut_down(reason)
         finally:
@@ -113,14 +114,9 @@ class ParameterServerProcess:
             self.stop_requested.wait(WATCH_PERIOD_S)
 
     def _limit_reached(self) -> str:
-        train = self.core.cfg.train
         if self.stop_requested.is_set():
             return self.stop_reason
-        if self.log.env_steps >= train.max_steps:
-            return f"reached {train.max_steps} env steps"
-        if train.max_time and time.monotonic() - self.started >= train.max_time:
-            return f"reached {train.max_time:g} s"
-        return ""
+        return limit_reached(self.core.cfg.train, self.log.env_steps, time.monotonic() - self.started)
 
     def _shut_down(self, reason: str) -> None:
         self.stopping.set()

@@ -9,8 +9,8 @@ target through the channel while the scouts are there.
 
 ``make_heard`` adds a ``communication_graph()``, ``make_one_team`` a ``teams()`` (all one team,
 where the default splits the scouts from the runner by their names). The other factories are the cases ``a3c2`` must
-refuse: a Dict observation, a Box action, spaces that change on reset, and a factory that returns
-something else.
+refuse: a Dict observation, a Box action, spaces that change on reset, an image observation, AEC
+envs (turn-based or parallelizable, each with its own advice), and a factory that returns something else.
 """
 
 from __future__ import annotations
@@ -130,3 +130,28 @@ def make_changing_spaces() -> Relay:
 
 def make_nothing():
     return 42
+
+
+class _ImageObs(Relay):
+    """cooperative_pong's frame size: a3c2 must refuse it rather than build an 80M-weight network."""
+
+    def observation_space(self, agent):
+        return spaces.Box(0, 255, (280, 480, 3), np.uint8)
+
+
+def make_image_obs() -> Relay:
+    return _ImageObs()
+
+
+def make_turn_based():
+    """An AECEnv whose agents take turns (PettingZoo's classic games): aec_to_parallel refuses it."""
+    from pettingzoo.classic import tictactoe_v3
+
+    return tictactoe_v3.env()
+
+
+def make_parallelizable_aec():
+    """An AECEnv that aec_to_parallel can convert (its metadata says so)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(Relay())

@@ -152,3 +152,15 @@ def test_choices_are_declared_once_and_used_by_click_and_check():
 def test_a_choice_outside_the_declaration_is_refused_on_the_command_line():
     out = CliRunner().invoke(main, ["train", "--preset", "hidden-reward", "--topology", "star", "--out", "x"])
     assert out.exit_code == 2 and "broadcast" in out.output and "star" in out.output
+
+
+@pytest.mark.parametrize("command", [("bounds",), ("rollout",), ("check-env",)])
+def test_commands_that_take_an_env_say_import_paths_work(command):
+    assert squeezed("package.module:factory") in help_of(*command)
+
+
+def test_rollout_runs_an_env_named_by_import_path():
+    res = CliRunner().invoke(main, ["rollout", "--env", "tests.own_env_fixture:make", "--episodes", "2",
+                                    "--envs-per-worker", "2"])
+    assert res.exit_code == 0, res.output
+    assert res.output.startswith("tests.own_env_fixture:make: 2 random-policy episodes")

@@ -19,13 +19,50 @@ def run(*args, timeout=120):
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory):
+def trained_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "hr"
     res = run("train", "--preset", "hidden-reward", "--workers", "2", "--envs-per-worker", "8",
               "--max-steps", "20000", "--comm-channels", "4", "--p-loss", "0.1", "--out", str(out),
               "--log-interval", "0.5", "--no-progress")
     assert res.returncode == 0, res.stderr
-    return out
+    return out, res
+
+
+@pytest.fixture(scope="module")
+def trained(trained_run):
+    return trained_run[0]
+
+
+def test_train_says_on_stdout_why_it_stopped(trained_run):
+    _, res = trained_run  # server and worker processes: the server's reason comes back to a3c2 train
+    assert "stopped: step budget reached (20,000 env steps)" in res.stdout.splitlines()
+    assert "note:" not in res.stderr  # one limit: nothing to say about which comes first
+
+
+def test_max_steps_0_is_no_step_cap_and_the_time_budget_stops_the_run(tmp_path):
+    small = ["--preset", "hidden-reward", "--in-process", "--workers", "1", "--envs-per-worker", "4", "--no-progress"]
+    res = CliRunner().invoke(main, ["train", *small, "--max-steps", "0", "--max-time", "1", "--lr-schedule", "constant",
+                                    "--out", str(tmp_path / "a")])
+    assert res.exit_code == 0, res.output
+    assert "stopped: time budget reached (1 s)" in res.stdout.splitlines() and "note:" not in res.stderr
+    assert json.loads((tmp_path / "a" / "config.json").read_text())["train"]["max_steps"] == 0
+    # Beside a step budget (a preset's), --max-time stops the run only if it comes first: said before training.
+    res = CliRunner().invoke(main, ["train", *small, "--max-time", "1", "--out", str(tmp_path / "b")])
+    assert res.exit_code == 0, res.output
+    assert "note: the run stops at whichever comes first: 24,000,000 env steps or 1 s" in res.stderr
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--max-steps", "0"], "--max-steps 0 (no step cap) needs --max-time"),
+    (["--max-steps", "-5", "--max-time", "3"], "--max-steps must be >= 0"),
+    (["--max-steps", "0", "--max-time", "3", "--lr-schedule", "linear"], "--lr-schedule linear"),
+])
+def test_a_run_without_a_budget_is_one_line_exit_2(tmp_path, args, needle):
+    out = tmp_path / "never"
+    res = CliRunner().invoke(main, ["train", "--preset", "hidden-reward", *args, "--in-process", "--out", str(out)])
+    assert res.exit_code == 2, res.output
+    assert len(res.stderr.strip().splitlines()) == 1 and needle in res.stderr
+    assert not out.exists()
 
 
 def test_train_writes_config_metrics_tensorboard_and_checkpoint(trained):

@@ -53,6 +53,7 @@ def test_ctrl_c_stops_server_and_workers_and_leaves_a_checkpoint(processes, tmp_
         os.killpg(train.pid, signal.SIGINT)
         assert train.wait(TIMEOUT_S) == 0, train.stderr()[-3000:]
         assert "interrupted" in train.stderr() and "done:" in train.stdout()
+        assert "stopped: stopped by the user (interrupted)" in train.stdout().splitlines()
         wait_for(lambda: not any(pid_alive(c) for c in children), 10, "no child left running")
     finally:  # should the test fail, train's own children go too
         for pid in children:
@@ -71,4 +72,5 @@ def test_in_process_trainer_is_kept(processes, tmp_path):
                             "--out", str(out), "--no-progress")
     assert train.wait(TIMEOUT_S) == 0, train.stderr()
     assert "server" not in train.stderr()  # no server process was started
+    assert "stopped: step budget reached (2,000 env steps)" in train.stdout().splitlines()
     assert load_checkpoint(out / "checkpoint")[1]["counters"]["env_steps"] >= 2000

@@ -6,6 +6,7 @@ The environment is ``tests/own_env_fixture.py`` (two kinds of agents with differ
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 import subprocess
@@ -21,6 +22,8 @@ from a3c2 import api
 from a3c2.cli import main
 from a3c2.config import ConfigError, config_from_preset
 from a3c2.run_dir import load_run
+from envs import imported
+from tests import own_env_fixture
 
 A3C2 = [sys.executable, "-m", "a3c2"]
 ENV = "tests.own_env_fixture:make"
@@ -94,6 +97,9 @@ def test_a_preset_with_env_is_the_presets_values_on_that_env():
     (["--env", "tests.own_env_fixture:make_box_action"], "Discrete actions"),
     (["--env", "tests.own_env_fixture:make_changing_spaces"], "changed on reset"),
     (["--env", "tests.own_env_fixture:make_nothing"], "not a PettingZoo ParallelEnv"),
+    (["--env", "tests.own_env_fixture:make_image_obs"], "no convolutional encoder"),
+    (["--env", "tests.own_env_fixture:make_turn_based"], "turn-based games are not supported"),
+    (["--env", "tests.own_env_fixture:make_parallelizable_aec"], "aec_to_parallel(env)"),
     (["--env", "tests.no_such_module:make"], "cannot import"),
     (["--env", "tests.own_env_fixture:no_such_factory"], "no attribute"),
     (["--env", ENV, "--env-arg", "bogus=1"], "bogus"),
@@ -127,8 +133,26 @@ def test_api_trains_evaluates_and_acts_as_eval_does(tmp_path):
         assert total == pytest.approx(expected)
     with pytest.raises(ConfigError, match="unknown config field"):
         api.make_config(env=ENV, no_such_field=1)
-    with pytest.raises(ConfigError, match="cannot be imported by name"):
-        api.make_config(env=lambda: envs.make(ENV))
+
+
+def test_api_takes_a_callable_without_an_import_path_in_this_process(tmp_path):
+    cfg = api.make_config(env=lambda: own_env_fixture.make(length=6), max_steps=300, envs_per_worker=4, workers=1)
+    assert cfg.env.name.startswith(f"{imported.IN_PROCESS}:")
+    assert api.train(cfg, tmp_path / "lambda")["env_steps"] >= 300
+    assert api.evaluate(tmp_path / "lambda", episodes=2)["length_mean"] == 6  # evaluated here, in this process
+    with pytest.raises(ConfigError, match="package.module:factory"):
+        api.train(cfg, tmp_path / "procs", processes=True)
+    with pytest.raises(envs.EnvSpecError, match="another process"):  # what a later `a3c2 eval` says
+        envs.make(f"{imported.IN_PROCESS}:<lambda>#999")
+    partial = functools.partial(own_env_fixture.make, length=5)
+    assert api.env_path(partial) == api.env_path(partial)  # one name per object: configs built twice agree
+
+
+def test_api_records_pettingzoos_parallel_env_by_its_import_path():
+    simple_crypto = pytest.importorskip("mpe2.simple_crypto_v3")
+    # PettingZoo's parallel_env is a closure of pettingzoo.utils.conversions; its env module names it.
+    assert api.env_path(simple_crypto.parallel_env) == "mpe2.simple_crypto_v3:parallel_env"
+    assert api.env_path(own_env_fixture.make) == ENV
 
 
 def test_api_trains_with_server_and_worker_processes(tmp_path):

@@ -8,7 +8,7 @@ import click
 
 import envs
 from a3c2.cli.errors import UserError, user_errors
-from a3c2.cli.options import apply_options, env_arg_option
+from a3c2.cli.options import ENV_HELP, apply_options, env_arg_option
 from a3c2.config import Config, ConfigError, EnvConfig, config_from_preset, team_table
 from a3c2.evaluation import result_lines
 from a3c2.policy_bounds import POLICIES, measure
@@ -58,7 +58,7 @@ def chosen_policies(env: EnvConfig, policy: str) -> tuple[str, ...]:
 
 @click.command("bounds")
 @click.option("--preset", default=None, help="take the environment and its arguments from a preset")
-@click.option("--env", "env_name", default=None, help="environment name (see `a3c2 envs`)")
+@click.option("--env", "env_name", default=None, metavar="ENV", help=ENV_HELP)
 @env_arg_option
 @click.option("--episodes", default=100, show_default=True, type=int)
 @click.option("--seed", default=12345, show_default=True, type=int)

@@ -9,10 +9,12 @@ import numpy as np
 
 import envs
 from a3c2.cli.bounds import bounds_command
+from a3c2.cli.check_env import check_env_command
 from a3c2.cli.deploy import deploy
 from a3c2.cli.errors import user_errors
 from a3c2.cli.evaluate import evaluate_command
 from a3c2.cli.freeze import freeze_command
+from a3c2.cli.options import ENV_HELP
 from a3c2.cli.plot import plot_command
 from a3c2.cli.presets import presets_command
 from a3c2.cli.render import render_command
@@ -48,7 +50,7 @@ def _compact(agents: str) -> str:
 
 
 @main.command("rollout")
-@click.option("--env", "env_name", required=True, help="environment name (see `a3c2 envs`)")
+@click.option("--env", "env_name", required=True, metavar="ENV", help=ENV_HELP)
 @click.option("--episodes", default=100, show_default=True, type=click.IntRange(min=1))
 @click.option("--envs-per-worker", "num_envs", default=16, show_default=True, type=click.IntRange(min=1))
 @click.option("--seed", default=0, show_default=True, type=int)
@@ -69,7 +71,7 @@ def rollout(env_name, episodes, num_envs, seed):
     vec.close()
 
 
-for command in (train, evaluate_command, bounds_command, plot_command, freeze_command,
+for command in (train, check_env_command, evaluate_command, bounds_command, plot_command, freeze_command,
                 presets_command, render_command, deploy, server, worker, status):
     main.add_command(command)
 

@@ -11,6 +11,7 @@ import torch
 
 from a3c2 import run_dir
 from a3c2.config import Config
+from a3c2.run_budget import STOPPED_BY_USER, limit_reached, step_cap
 from a3c2.run_log import RunLog
 from a3c2.seeding import stream_seed
 from a3c2.team_builder import EnvShape
@@ -28,10 +29,11 @@ def prepare_run_dir(out: Path, cfg: Config) -> None:
 
 
 def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line=None) -> dict:
-    """Train until the step or time limit; returns the last metrics line (each goes to on_line)."""
+    """Train until the step or time limit; returns the last metrics line (each goes to on_line)
+    with ``stop_reason``, why the run stopped (``a3c2/run_budget.py``)."""
     torch.set_num_threads(1)
     core = ParameterServerCore(cfg, EnvShape.probe(cfg))
-    log = RunLog(out, cfg.train.max_steps, cfg.to_dict(), progress, on_line=on_line)
+    log = RunLog(out, step_cap(cfg.train), cfg.to_dict(), progress, on_line=on_line)
 
     def on_report(report) -> None:
         log.add(report)
@@ -44,9 +46,11 @@ def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line
     threads = [run_worker_thread(loop, errors) for loop in loops]
     start = last_log = time.monotonic()
     last_ckpt = 0
+    reason = ""
     try:
-        while not errors and log.env_steps < cfg.train.max_steps:
-            if cfg.train.max_time and time.monotonic() - start >= cfg.train.max_time:
+        while not errors:
+            reason = limit_reached(cfg.train, log.env_steps, time.monotonic() - start)
+            if reason:
                 break
             time.sleep(0.02)
             if time.monotonic() - last_log >= cfg.train.log_interval:
@@ -56,6 +60,7 @@ def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line
                 last_ckpt = core.updates_applied
                 write_checkpoint(out, core, log.counters())
     except KeyboardInterrupt:
+        reason = STOPPED_BY_USER
         print("interrupted: stopping workers and writing a checkpoint", file=sys.stderr)
     finally:
         stop_workers(service, loops, threads)
@@ -65,7 +70,7 @@ def run_in_process(cfg: Config, out: Path | None, progress: bool = True, on_line
     log.close()
     if errors:
         raise errors[0]
-    return line
+    return {**line, "stop_reason": reason}
 
 
 def stop_workers(service: InProcessService, loops: list[WorkerLoop], threads: list) -> None:

@@ -16,6 +16,9 @@ from a3c2.config import (FAULTS, SECTIONS, ChannelConfig, Config, ConfigError, D
 from a3c2.keys import validate_name
 
 DEFAULT_RUN = "default"
+# What every command that takes an environment accepts, as `a3c2 train --env` takes it.
+ENV_HELP = ("an environment: a name of `a3c2 envs`, or any PettingZoo ParallelEnv by the import path of "
+            "a callable that returns one, package.module:factory")
 LISTEN_HELP = "a Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)"
 
 

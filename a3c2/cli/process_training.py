@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from a3c2.config import Config
+from a3c2.run_budget import STOPPED_BY_USER, stop_reason_of
 from a3c2.seeding import stream_seed
 from a3c2.transport import free_tcp_port, loopback_endpoint
 
@@ -23,6 +24,7 @@ SERVER_START_TIMEOUT_S = 180.0  # importing torch on two busy cores is slow
 SERVER_STOP_TIMEOUT_S = 120.0  # the final checkpoint is written before it exits
 WORKER_STOP_TIMEOUT_S = 20.0
 POLL_S = 0.2
+READER_JOIN_TIMEOUT_S = 5.0  # the server has exited: its last lines are already in the pipe
 
 
 class TrainingFailed(RuntimeError):
@@ -50,15 +52,16 @@ def _run(cfg: Config, flags: list[str], out: Path, progress: bool, workers_seed:
     server = _spawn(["server", *flags, "--run", run, "--listen", endpoint, "--out", str(out),
                      "--progress" if progress else "--no-progress"], stdout=subprocess.PIPE)
     workers: list[subprocess.Popen] = []
-    failure = ""
+    failure, interrupted, said, reader = "", False, [], None
     previous_term = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        _wait_until_serving(server)
+        reader = _wait_until_serving(server, said)
         for i in range(cfg.train.workers):  # one by one: a Ctrl-C meanwhile still stops those started
             workers.append(_spawn(["worker", "--run", run, "--connect", endpoint, "--id", f"w{i}",
                                    "--seed", str(stream_seed(workers_seed, i))]))
         failure = _supervise(server, workers)
     except KeyboardInterrupt:
+        interrupted = True
         print("interrupted: stopping the server (it writes a checkpoint) and the workers", file=sys.stderr)
     except TrainingFailed as e:
         failure = str(e)
@@ -73,7 +76,11 @@ def _run(cfg: Config, flags: list[str], out: Path, progress: bool, workers_seed:
             signal.signal(signal.SIGTERM, previous_term)
     if failure or server.returncode != 0:
         raise TrainingFailed(failure or f"the server exited with code {server.returncode}")
-    return last_metrics_line(out)
+    if reader is not None:
+        reader.join(timeout=READER_JOIN_TIMEOUT_S)
+    # The server, stopped by us on a Ctrl-C, says "terminated"; the user's reason is the interrupt.
+    reason = STOPPED_BY_USER if interrupted else stop_reason_of(said)
+    return {**last_metrics_line(out), "stop_reason": reason}
 
 
 def _interrupt(*_args):
@@ -89,18 +96,25 @@ def _spawn(args: list[str], stdout=None) -> subprocess.Popen:
         signal.signal(signal.SIGINT, previous)
 
 
-def _wait_until_serving(server: subprocess.Popen) -> None:
-    """Block until the server prints its one 'serving' line; then drain its stdout in the back."""
+def _wait_until_serving(server: subprocess.Popen, said: list[str]) -> threading.Thread:
+    """Block until the server prints its one 'serving' line; then a thread drains its stdout in
+    the back into ``said`` (where its last lines say why it stopped)."""
     deadline = time.monotonic() + SERVER_START_TIMEOUT_S
     while time.monotonic() < deadline:
         ready, _, _ = select.select([server.stdout], [], [], POLL_S)
         if ready:
             if server.stdout.readline().startswith(b"serving"):
-                threading.Thread(target=server.stdout.read, daemon=True).start()
-                return
+                reader = threading.Thread(target=_keep_lines, args=(server.stdout, said), daemon=True)
+                reader.start()
+                return reader
         if server.poll() is not None:
             raise TrainingFailed(f"the server exited with code {server.returncode} before serving")
     raise TrainingFailed(f"the server did not start serving within {SERVER_START_TIMEOUT_S:g} s")
+
+
+def _keep_lines(stream, said: list[str]) -> None:
+    for raw in stream:
+        said.append(raw.decode(errors="replace").rstrip("\n"))
 
 
 def _supervise(server: subprocess.Popen, workers: list[subprocess.Popen]) -> str:

@@ -15,6 +15,7 @@ from a3c2.cli.errors import UserError, user_errors
 from a3c2.cli.options import (apply_options, checked_run_name, config_from_options, config_of_file, training_options,
                               zenoh_options)
 from a3c2.config import Config, ConfigError
+from a3c2.run_budget import STOPPED, STOPPED_BY_USER, TERMINATED
 from a3c2.team_builder import EnvShape
 from a3c2.transport import TransportError, open_session
 from envs import UnknownEnvError
@@ -30,9 +31,9 @@ RESUME_ADVICE = "choose a new --out directory, or --resume"
 def install_stop_signals(on_stop) -> None:
     """SIGTERM and SIGINT call ``on_stop(reason)``. SIGINT stays ignored where the parent made it
     so (``a3c2 train``'s children): there Ctrl-C reaches the parent, which stops us by message."""
-    signal.signal(signal.SIGTERM, lambda *_: on_stop("terminated"))
+    signal.signal(signal.SIGTERM, lambda *_: on_stop(TERMINATED))
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
-        signal.signal(signal.SIGINT, lambda *_: on_stop("interrupted"))
+        signal.signal(signal.SIGINT, lambda *_: on_stop(STOPPED_BY_USER))
 
 
 @click.command("server")
@@ -65,6 +66,7 @@ def server(preset, env_name, env_args, run, listen, connect, zenoh_config, out, 
         where = ", ".join(listen) or "the Zenoh config's endpoints"
         reason = process.serve(ready=lambda: click.echo(
             f"serving run {run} (preset {core.cfg.preset}, version {core.version}) on {where}", nl=True))
+    click.echo(f"{STOPPED}{reason}")  # a3c2 train reads this line back (run_budget.stop_reason_of)
     click.echo(f"done: {reason}; version {core.version}, {process.log.env_steps} env steps"
                + (f", checkpoint in {out}" if out is not None else ""))
 

@@ -41,11 +41,12 @@ def describe(run: str, s: dict) -> str:
     workers = ", ".join(f"{w} ({'alive' if info['alive'] else 'gone'}, {info['updates_applied']} updates)"
                         for w, info in sorted(s.get("workers", {}).items()))
     ret = s.get("return_mean")
+    cap = f"of {s['max_steps']:,}" if s["max_steps"] else "(no step cap)"
     lines = [
         f"run {run}: preset {s['preset']}, env {s['env']}" + (" (stopping)" if s.get("stopping") else ""),
         f"version {s['version']}: {s['updates_applied']} updates applied, {sum(rejected.values())} refused"
         + (f" ({refusals})" if refusals else ""),
-        f"env steps {s['env_steps']:,} of {s['max_steps']:,}, {s['episodes']:,} episodes"
+        f"env steps {s['env_steps']:,} {cap}, {s['episodes']:,} episodes"
         + (f", return {ret:.3f}" if ret is not None else ""),
         f"workers alive {s['workers_alive']}" + (f": {workers}" if workers else ""),
         f"rates: {_rate(s.get('env_steps_per_s'))} env steps/s, {_rate(s.get('updates_per_s'))} updates/s; "

@@ -12,6 +12,7 @@ from a3c2.cli.options import config_from_options, training_options
 from a3c2.config import ConfigError
 from a3c2.cli.local_training import prepare_run_dir, run_in_process
 from a3c2.cli.process_training import TrainingFailed, run_processes
+from a3c2.run_budget import budget_note
 from a3c2.run_dir import require_new
 from a3c2.team_builder import EnvShape
 from a3c2.teams import warn_about_teams
@@ -39,6 +40,7 @@ def train(preset, env_name, env_args, config_file, out, progress, in_process, **
             line = run_processes(cfg, out, progress)
         except TrainingFailed as e:
             raise click.ClickException(str(e)) from None
+    click.echo(f"stopped: {line.get('stop_reason') or 'the server gave no reason'}")
     click.echo(f"done: {line.get('env_steps', 0)} env steps, return {line.get('return_mean', float('nan')):.3f}, "
                f"checkpoint in {out}")
 
@@ -50,6 +52,9 @@ def checked_config(preset, env_name, env_args, options, config_file=None):
         cfg = config_from_options(preset, env_args, options, env_name, config_file)
         EnvShape.probe(cfg)
         warn_about_teams(cfg)
+        note = budget_note(cfg.train)
+        if note:
+            click.echo(f"note: {note}", err=True)
         return cfg
     except (ConfigError, UnknownEnvError) as e:
         raise UserError(str(e)) from None

@@ -122,8 +122,9 @@ def load_policy(run_dir, greedy: bool = True, seed: int = 0, p_loss: float | Non
         agents = list(env.possible_agents)
         obs_dims = [int(np.prod(env.observation_space(a).shape)) for a in agents]
         graph_roles = contract.graph_roles(env)
+    shape = EnvShape.probe(cfg)
     return TeamPolicy(cfg, team, agents, obs_dims, graph_roles, greedy=greedy, seed=seed,
-                      hearing=hearing_mask(cfg, EnvShape.probe(cfg).teams(cfg)))
+                      hearing=hearing_mask(cfg, shape.teams(cfg)), action_boxes=shape.action_boxes)
 
 
 def _load(run_dir, p_loss, noise, p_jumble):

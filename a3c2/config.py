@@ -117,6 +117,9 @@ class ModelConfig:
     rc_weights: Literal["glorot", "zero"] = "glorot"
     """the actor's first-layer weights on the received messages: glorot (the paper's), or zero, so
     a team starts as its silent twin and heeds messages only as far as training finds them useful"""
+    action_log_std: float = -0.5
+    """Box (continuous) actions only: the initial log standard deviation of the Gaussian policy
+    head, one learned value per action entry (-0.5: a standard deviation of 0.61)"""
 
 
 @dataclass

@@ -124,7 +124,8 @@ def random_speed(vec, seed: int, seconds: float) -> dict:
     steps, agent_steps, alive = 0, 0, vec.reset().alive
     start = time.monotonic()
     while steps == 0 or time.monotonic() - start < seconds:
-        alive = vec.step(np.where(alive, act(vec), 0)).alive
+        actions = act(vec)  # a Box team's are in bounds for every agent, present or not
+        alive = vec.step(actions if vec.continuous else np.where(alive, actions, 0)).alive
         steps += vec.num_envs
         agent_steps += int(alive.sum())
     elapsed = max(time.monotonic() - start, 1e-9)

@@ -24,6 +24,9 @@ def freeze_group(run: Path, group: str, out: Path) -> dict:
     if group not in team.groups:
         raise ConfigError(f"the run has no group {group!r}; its groups are {', '.join(team.groups)}")
     nets, spec = team.groups[group], team.groups[group].spec
+    if spec.continuous:
+        raise ConfigError(f"group {group!r} acts in a Box (a Gaussian head): a frozen actor gives Discrete "
+                          "logits, so only Discrete actors can be frozen")
     tensors = {n: p.detach().numpy().astype(np.float32) for n, p in nets.actor.named_parameters()}
     layers = sorted({n.split(".")[0] for n in tensors}, key=int)
     frozen = {

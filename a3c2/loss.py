@@ -9,6 +9,7 @@ import torch
 
 from a3c2.channel import Channel
 from a3c2.config import TrainConfig
+from a3c2.gaussian_head import gaussian_entropy, gaussian_log_prob
 from a3c2.returns import nstep_returns
 from a3c2.rollout import Rollout
 from a3c2.team import Team
@@ -49,6 +50,13 @@ def log_softmax(logits: torch.Tensor) -> torch.Tensor:
     return z - z.exp().sum(-1, keepdim=True).log()
 
 
+def gaussian_terms(team: Team, means: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """A continuous team's log-probability of the sampled actions and entropy, each [T, B, J]."""
+    log_std, mask = team.action_log_std(), team.action_mask()
+    entropy = gaussian_entropy(log_std, mask).expand(means.shape[:-1])
+    return gaussian_log_prob(means, log_std, actions.to(means.dtype), mask), entropy
+
+
 def a3c2_loss(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig) -> LossParts:
     logits = policy_logits(team, channel, ro, cfg.comm_gradient)
     values = team.values(ro.critic_in)  # [T+1, B, J]
@@ -56,10 +64,13 @@ def a3c2_loss(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig) -> Lo
     # since its part has ended or it has no step in this rollout.
     returns = nstep_returns(ro.rewards, ro.ended, values[-1].detach(), cfg.gamma)
     advantage = returns - values[:-1]
-    log_probs = log_softmax(logits)
-    taken = log_probs.gather(-1, ro.actions.unsqueeze(-1)).squeeze(-1)
-    probs = log_probs.exp()
-    entropy = -torch.where(probs > 0, probs * log_probs, torch.zeros_like(probs)).sum(-1)
+    if team.continuous:
+        taken, entropy = gaussian_terms(team, logits, ro.actions)
+    else:
+        log_probs = log_softmax(logits)
+        taken = log_probs.gather(-1, ro.actions.unsqueeze(-1)).squeeze(-1)
+        probs = log_probs.exp()
+        entropy = -torch.where(probs > 0, probs * log_probs, torch.zeros_like(probs)).sum(-1)
     mask = ro.alive
     n = mask.sum().clamp(min=1.0)
     policy = -(taken * advantage.detach() * mask).sum() / n

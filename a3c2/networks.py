@@ -52,17 +52,18 @@ class GroupSpec:
     name: str
     agents: tuple[int, ...]
     obs_dim: int
-    num_actions: int
+    num_actions: int  # outputs of the policy head: Discrete logits, or a Box action's values
     critic_dim: int  # obs_dim, or the state size for a centralized critic
     rc_dim: int  # size of the received-communication input
     message_dim: int  # outputs of the communication network (CC, or CC per receiver)
+    continuous: bool = False  # a Gaussian head (Box actions: a3c2/gaussian_head.py), else a softmax
 
 
 class GroupNets(nn.Module):
     """One parameter group's actor, critic and communication network (Table 1's sizes)."""
 
     def __init__(self, spec: GroupSpec, size_x: int, message: str = "tanh", actor_gru: bool = False,
-                 with_critic: bool = True, rc_weights: str = "glorot"):
+                 with_critic: bool = True, rc_weights: str = "glorot", action_log_std: float = 0.0):
         super().__init__()
         self.spec = spec
         self.message = message
@@ -74,6 +75,12 @@ class GroupNets(nn.Module):
             self.actor_head = glorot_mlp([h2, spec.num_actions])
         else:
             self.actor = glorot_mlp([spec.obs_dim + spec.rc_dim, h1, h2, spec.num_actions])
+        if spec.continuous:
+            # The head's outputs are the Gaussian's mean; its log standard deviation is one learned
+            # value per action entry, not a function of the observation (as A3C's continuous runs and
+            # PPO do): the entropy then has no sampled term and the exploration cannot collapse on a
+            # single observation. Named "actor_..." so deploy keeps it with the actor.
+            self.actor_log_std = nn.Parameter(torch.full((spec.num_actions,), float(action_log_std)))
         if rc_weights == "zero":
             first = (self.actor_body if actor_gru else self.actor)._linears[0]
             with torch.no_grad():
@@ -92,7 +99,8 @@ class GroupNets(nn.Module):
         return binary_straight_through(raw) if self.message == "binary" else torch.tanh(raw)
 
     def logits(self, obs: torch.Tensor, rc: torch.Tensor, hidden: torch.Tensor | None = None):
-        """Action logits (and the next GRU state when the actor has one)."""
+        """The policy head's outputs, action logits or a Box action's mean (and the next GRU state
+        when the actor has one)."""
         x = torch.cat([obs, rc], dim=-1) if rc.shape[-1] else obs
         if not self.actor_gru:
             return self.actor(x), None

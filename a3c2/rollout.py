@@ -11,8 +11,10 @@ import torch
 from a3c2.channel import Channel, ChannelDraws, draw, silent_draws
 from a3c2.config import Config
 from a3c2.episode_stats import with_part_returns
+from a3c2.gaussian_head import sample_gaussian
 from a3c2.team import Team
 from a3c2.teams import hearing_mask, return_parts, teams_of
+from envs.box_actions import clip_team_actions
 
 
 @dataclass
@@ -23,7 +25,7 @@ class Rollout:
     delivered: torch.Tensor  # [T, B, Jr, Js]: delivery of the messages arriving at step t
     noise: torch.Tensor | None  # [T, B, Jr, Js, CC]
     jumbled: torch.Tensor | None  # [T, B, Jr, Js]
-    actions: torch.Tensor  # [T, B, J] int64
+    actions: torch.Tensor  # [T, B, J] int64; a continuous team's [T, B, J, A] float32, as sampled (unclipped)
     rewards: torch.Tensor  # [T, B, J]
     ended: torch.Tensor  # [T, B, J] 1.0 where the agent's part ended at that step
     alive: torch.Tensor  # [T, B, J] 1.0 where the agent acted
@@ -52,7 +54,7 @@ class StepView:
     obs: np.ndarray  # [B, J, D]
     alive: np.ndarray  # [B, J]
     messages: np.ndarray  # [B, J, M]: what each agent sends at this step
-    actions: np.ndarray  # [B, J]
+    actions: np.ndarray  # [B, J]; a continuous team's [B, J, A], as the env gets them (clipped)
 
 
 def sample_actions(logits: torch.Tensor, generator: torch.Generator, greedy: bool = False) -> torch.Tensor:
@@ -61,6 +63,14 @@ def sample_actions(logits: torch.Tensor, generator: torch.Generator, greedy: boo
         return logits.argmax(-1)
     u = torch.rand(logits.shape, generator=generator).clamp_(min=1e-20)
     return (logits - torch.log(-torch.log(u))).argmax(-1)
+
+
+def team_actions(team: Team, head: torch.Tensor, generator: torch.Generator, greedy: bool = False) -> torch.Tensor:
+    """Actions from the policy head's outputs [..., J, A]: one integer per agent [..., J], or a
+    continuous team's float vectors [..., J, A] (a3c2/gaussian_head.py; the env still clips them)."""
+    if not team.continuous:
+        return sample_actions(head, generator, greedy)
+    return sample_gaussian(head, team.action_log_std(), generator, greedy)
 
 
 class RolloutCollector:
@@ -101,7 +111,7 @@ class RolloutCollector:
         noise_buf = np.zeros((t_max, b, j, j, self.cc), np.float32) if self.cfg.channel.noise > 0 and self.cc else None
         jumble_buf = np.zeros((t_max, b, j, j), bool) if self.cfg.channel.p_jumble > 0 else None
         roles_buf = np.zeros((t_max, b, j, j), np.int8) if self.cfg.channel.receive == "roles" else None
-        act_buf = np.zeros((t_max, b, j), np.int64)
+        act_buf = np.zeros((t_max, b, j, team.max_actions), np.float32) if team.continuous else np.zeros((t_max, b, j), np.int64)
         rew_buf = np.zeros((t_max, b, j), np.float32)
         end_buf = np.zeros((t_max, b, j), np.float32)
         alive_buf = np.zeros((t_max, b, j), np.float32)
@@ -125,11 +135,12 @@ class RolloutCollector:
                 h = self.hidden * torch.from_numpy(self.keep).unsqueeze(-1)
             sent = team.messages(o)
             logits, h = team.logits(o, rc, h)
-            actions = sample_actions(logits, self.gen, self.greedy).numpy()
-            actions = np.where(self.alive, actions, 0)
+            actions = team_actions(team, logits, self.gen, self.greedy).numpy()
+            actions = np.where(self.alive[..., None] if team.continuous else self.alive, actions, 0)
+            env_actions = clip_team_actions(actions, vec.action_boxes) if team.continuous else actions
             if on_step is not None:
-                on_step(StepView(t, self.obs, self.alive, sent.numpy(), actions))
-            step = vec.step(actions)
+                on_step(StepView(t, self.obs, self.alive, sent.numpy(), env_actions))
+            step = vec.step(env_actions)
             act_buf[t], rew_buf[t], end_buf[t] = actions, step.rewards, step.agent_done
             # Routed by the graph of the receiving step, as the paper's reference does: a car that
             # has just reached an approach hears the crossing car it must now negotiate with.

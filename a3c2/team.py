@@ -12,20 +12,23 @@ from a3c2.networks import GroupNets, GroupSpec
 
 
 def group_specs(cfg: Config, num_agents: int, roles, obs_dims, num_actions, state_dim: int,
-                graph_roles: int = 0) -> list[GroupSpec]:
-    """Groups by role (agents of a role share networks) or one per agent."""
+                graph_roles: int = 0, continuous=None) -> list[GroupSpec]:
+    """Groups by role (agents of a role share networks) or one per agent. ``continuous``: per agent,
+    whether it acts in a Box (a Gaussian head of ``num_actions[j]`` values); None: all Discrete."""
+    continuous = tuple(continuous) if continuous is not None else (False,) * num_agents
     keys = [f"agent{j}" for j in range(num_agents)] if cfg.model.sharing == "agent" else list(roles)
     cc = cfg.model.comm_channels
     specs = []
     for key in dict.fromkeys(keys):
         members = tuple(j for j in range(num_agents) if keys[j] == key)
         dims = {obs_dims[j] for j in members}
-        acts = {num_actions[j] for j in members}
+        acts = {(num_actions[j], continuous[j]) for j in members}
         if len(dims) != 1 or len(acts) != 1:
             raise ValueError(f"agents of group {key!r} differ in observation or action size")
         obs_dim = dims.pop()
+        n_actions, is_box = acts.pop()
         specs.append(GroupSpec(
-            name=key, agents=members, obs_dim=obs_dim, num_actions=acts.pop(),
+            name=key, agents=members, obs_dim=obs_dim, num_actions=n_actions, continuous=is_box,
             critic_dim=state_dim if cfg.model.centralized_critic else obs_dim,
             rc_dim=rc_dim(cfg.channel, num_agents, cc, graph_roles), message_dim=message_dim(cfg.channel, num_agents, cc),
         ))
@@ -46,9 +49,13 @@ class Team(torch.nn.Module):
         self.specs = specs
         self.num_agents = num_agents
         self.groups = torch.nn.ModuleDict(
-            {s.name: GroupNets(s, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru, rc_weights=cfg.model.rc_weights)
+            {s.name: GroupNets(s, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru, rc_weights=cfg.model.rc_weights,
+                               action_log_std=cfg.model.action_log_std)
              for s in specs})
         self.max_actions = max(s.num_actions for s in specs)
+        if len({s.continuous for s in specs}) > 1:
+            raise ValueError("a team's agents must all act in Box spaces or all in Discrete ones (envs/imported.py)")
+        self.continuous = specs[0].continuous  # a Gaussian head (a3c2/gaussian_head.py): float actions
         self.message_dim = specs[0].message_dim
         self.gru_size = next(iter(self.groups.values())).gru_size
         self.single = len(specs) == 1
@@ -71,7 +78,8 @@ class Team(torch.nn.Module):
         return torch.cat(outs, dim=-2).index_select(-2, self._inverse)
 
     def logits(self, obs: torch.Tensor, rc: torch.Tensor, hidden: torch.Tensor | None = None):
-        """[..., J, D], [..., J, rc] -> logits [..., J, max_actions] (padded with PAD_LOGIT), next hidden."""
+        """[..., J, D], [..., J, rc] -> logits [..., J, max_actions] (padded with PAD_LOGIT), next hidden.
+        A continuous team's are the Gaussian means instead (padded with 0: see ``action_mask``)."""
         if self.single:
             s = self.specs[0]
             return self.groups[s.name].logits(obs[..., : s.obs_dim], rc, hidden)
@@ -80,12 +88,30 @@ class Team(torch.nn.Module):
             h = hidden.index_select(-2, idx) if hidden is not None else None
             lg, h2 = self.groups[s.name].logits(obs.index_select(-2, idx)[..., : s.obs_dim], rc.index_select(-2, idx), h)
             if lg.shape[-1] < self.max_actions:
-                lg = torch.nn.functional.pad(lg, (0, self.max_actions - lg.shape[-1]), value=PAD_LOGIT)
+                pad = 0.0 if self.continuous else PAD_LOGIT
+                lg = torch.nn.functional.pad(lg, (0, self.max_actions - lg.shape[-1]), value=pad)
             outs.append(lg)
             hiddens.append(h2)
         logits = torch.cat(outs, dim=-2).index_select(-2, self._inverse)
         h_next = torch.cat(hiddens, dim=-2).index_select(-2, self._inverse) if hidden is not None else None
         return logits, h_next
+
+    def action_log_std(self) -> torch.Tensor:
+        """A continuous team's log standard deviations [J, max_actions], each agent's its group's
+        (padding entries 0: ``action_mask`` keeps them out of every sum)."""
+        rows = [None] * self.num_agents
+        for s in self.specs:
+            log_std = torch.nn.functional.pad(self.groups[s.name].actor_log_std, (0, self.max_actions - s.num_actions))
+            for j in s.agents:
+                rows[j] = log_std
+        return torch.stack(rows)
+
+    def action_mask(self) -> torch.Tensor:
+        """[J, max_actions] 1.0 on the entries of each agent's Box action, 0.0 on the padding."""
+        mask = torch.zeros(self.num_agents, self.max_actions)
+        for s in self.specs:
+            mask[list(s.agents), : s.num_actions] = 1.0
+        return mask
 
     def values(self, critic_in: torch.Tensor) -> torch.Tensor:
         """[..., J, C] -> [..., J] (C = obs size, or state size broadcast to every agent)."""

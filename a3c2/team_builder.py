@@ -12,6 +12,7 @@ from a3c2.channel import Channel
 from a3c2.config import Config, ConfigError
 from a3c2.team import Team, group_specs
 from a3c2.teams import Teams, resolve_teams
+from envs.box_actions import BoxActions
 
 
 @dataclass(frozen=True)
@@ -28,12 +29,21 @@ class EnvShape:
     agent_names: tuple[str, ...] = ()
     env_teams: tuple[tuple[str, tuple[str, ...]], ...] = ()  # the env's teams() as (name, agents); () none
     teams_source: str = ""  # where env_teams come from (envs/contract.py)
+    # Each agent's Box action space, None where it acts in a Discrete one (then num_actions[j] is
+    # the Discrete count, else the Box's number of values); () for an all-Discrete env.
+    action_boxes: tuple[BoxActions | None, ...] = ()
+
+    @property
+    def continuous(self) -> tuple[bool, ...]:
+        """Per agent: does it act in a Box (a Gaussian policy head)?"""
+        return tuple(box is not None for box in self.action_boxes) or (False,) * self.num_agents
 
     @classmethod
     def of(cls, vec) -> "EnvShape":
         teams = tuple((name, tuple(agents)) for name, agents in (vec.teams or {}).items())
         return cls(vec.name, vec.num_agents, tuple(vec.obs_dims), tuple(vec.num_actions), tuple(vec.roles),
-                   int(vec.state_dim), int(vec.graph_roles), tuple(vec.agent_names), teams, vec.teams_source)
+                   int(vec.state_dim), int(vec.graph_roles), tuple(vec.agent_names), teams, vec.teams_source,
+                   tuple(vec.action_boxes))
 
     def teams(self, cfg: Config) -> Teams:
         """The run's teams on this env (``a3c2/teams.py``): ``--team``, else the env's, else one."""
@@ -58,7 +68,7 @@ def build_team(cfg: Config, shape: EnvShape, seed: int | None = None) -> Team:
     if cfg.model.centralized_critic and shape.state_dim <= 0:
         raise ValueError(f"{shape.name} has no global state for a centralized critic")
     specs = group_specs(cfg, shape.num_agents, shape.roles, shape.obs_dims, shape.num_actions, shape.state_dim,
-                        shape.graph_roles)
+                        shape.graph_roles, shape.continuous)
     return Team(cfg, specs, shape.num_agents)
 
 

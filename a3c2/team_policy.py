@@ -8,14 +8,17 @@ import torch
 
 from a3c2.channel import Channel, draw, silent_draws
 from a3c2.config import Config
-from a3c2.rollout import sample_actions
+from a3c2.rollout import team_actions
 from a3c2.team import Team
 
 
 class TeamPolicy:
     def __init__(self, cfg: Config, team: Team, agents, obs_dims, graph_roles: int = 0,
-                 greedy: bool = True, seed: int = 0, hearing: np.ndarray | None = None):
+                 greedy: bool = True, seed: int = 0, hearing: np.ndarray | None = None, action_boxes=()):
         self.cfg, self.team, self.greedy = cfg, team, greedy
+        self.action_boxes = tuple(action_boxes)  # a continuous team's Box per agent (envs/box_actions.py)
+        if team.continuous and len(self.action_boxes) != len(agents):
+            raise ValueError("a continuous team acts only with each agent's Box bounds (action_boxes)")
         self.agents = list(agents)
         self.obs_dims = tuple(obs_dims)
         self._index = {a: j for j, a in enumerate(self.agents)}
@@ -35,7 +38,9 @@ class TeamPolicy:
 
     @torch.no_grad()
     def act(self, obs: dict, graph: dict | None = None) -> dict:
-        """Actions {agent: int} for the agents in ``obs`` (the live ones).
+        """Actions {agent: int} for the agents in ``obs`` (the live ones); a continuous team's are
+        float32 vectors {agent: array}, sampled from the Gaussian head (the mean if greedy) and
+        clipped into the agent's Box.
 
         ``graph``: where the environment restricts hearing (``--topology local``), its
         ``communication_graph()`` at this step (receiver -> the senders it hears), or its
@@ -68,7 +73,9 @@ class TeamPolicy:
         self._sent = self.team.messages(o)
         logits, self._hidden = self.team.logits(o, rc, h)
         self._alive = alive
-        actions = sample_actions(logits, self.gen, self.greedy)[0].numpy()
+        actions = team_actions(self.team, logits, self.gen, self.greedy)[0].numpy()
+        if self.team.continuous:
+            return {agent: self.action_boxes[self._index[agent]].clip(actions[self._index[agent]]) for agent in obs}
         return {agent: int(actions[self._index[agent]]) for agent in obs}
 
     def _graph(self, graph: dict | None) -> np.ndarray | None:

@@ -143,7 +143,8 @@ def random_rollout(cfg: Config, vec) -> tuple[np.ndarray, np.ndarray, np.ndarray
     while len(rewards) < PROBE_STEPS and time.monotonic() - start < PROBE_SECONDS:
         hears |= topology_mask(cfg.channel, j, step.graph, 1, hearing_mask(cfg, teams_of(cfg, vec)))[0]
         acted.append(step.alive[0])
-        step = vec.step(np.where(step.alive, act(vec), 0))
+        actions = act(vec)  # absent agents' actions are ignored; a Discrete one must still be in range
+        step = vec.step(actions if vec.continuous else np.where(step.alive, actions, 0))
         rewards.append(step.rewards[0])
     return np.asarray(rewards, np.float64).reshape(-1, j), np.asarray(acted, bool).reshape(-1, j), hears
 

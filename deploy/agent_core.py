@@ -10,7 +10,6 @@ import torch
 
 from a3c2.channel import Channel, draw, topology_mask
 from a3c2.config import Config
-from a3c2.rollout import sample_actions
 from deploy.messages import FAULTS, Message, Observation, Report
 from deploy.team_layout import TeamLayout
 from deploy.policy import AgentPolicy
@@ -77,14 +76,14 @@ class AgentCore:
         return m is not None and m.episode == o.episode and m.step == o.step - 1
 
     # --- acting ----------------------------------------------------------------------------
-    def decide(self, o: Observation, received: dict[int, Message]) -> tuple[int, np.ndarray]:
-        """The action for step t and this agent's message for step t, from ``received`` (sender
-        index -> message; only those usable for step t - 1 are taken)."""
+    def decide(self, o: Observation, received: dict[int, Message]) -> tuple[int | np.ndarray, np.ndarray]:
+        """The action for step t (an int; a Box agent's float vector) and this agent's message for
+        step t, from ``received`` (sender index -> message; only those usable for step t - 1 are taken)."""
         rc = self._received_input(o, received)
         obs = torch.from_numpy(np.array(o.obs, np.float32))[None]
         message = self.policy.message(obs)
         logits, self._hidden = self.policy.logits(obs, rc[None], self._hidden_for(o))
-        action = int(sample_actions(logits, self.gen, self.greedy)[0])
+        action = self.policy.act(logits, self.gen, self.greedy)
         self._last_step = (o.episode, o.step)
         self.counters.steps += 1
         self.counters.sent += int(self.cc > 0)

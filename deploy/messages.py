@@ -36,7 +36,7 @@ class Action:
     agent: int
     episode: int
     step: int
-    action: int
+    action: int | np.ndarray  # a Box agent's: its float32 vector, in the Box's bounds
     sent_ns: int
 
 
@@ -68,8 +68,9 @@ def encode_observation(run: str, team: TeamLayout, o: Observation) -> bytes:
 
 
 def encode_action(run: str, team: TeamLayout, a: Action) -> bytes:
+    action = a.action if team.box(a.agent) is None else encode_array(np.asarray(a.action, np.float32))
     return encode_message(ACT, run, {"agent": team.agents[a.agent], "episode": a.episode, "step": a.step,
-                                     "action": a.action, "sent_ns": a.sent_ns})
+                                     "action": action, "sent_ns": a.sent_ns})
 
 
 def encode_msg(run: str, team: TeamLayout, m: Message) -> bytes:
@@ -107,9 +108,13 @@ def decode_from_agent(data: bytes, run: str, team: TeamLayout, expected_agent: i
     if len(data) > MAX_STEP_BYTES:
         raise WireError("too_large", f"{len(data)} bytes is over the limit of {MAX_STEP_BYTES}")
     agent = _agent_field(m, team, expected_agent)
-    action = m.get("action")
-    if type(action) is not int or not 0 <= action < team.num_actions[agent]:
-        raise WireError("bad_action", f"action {action!r} is not in [0, {team.num_actions[agent]})")
+    box = team.box(agent)
+    if box is not None:
+        action = _box_action(m, box)
+    else:
+        action = m.get("action")
+        if type(action) is not int or not 0 <= action < team.num_actions[agent]:
+            raise WireError("bad_action", f"action {action!r} is not in [0, {team.num_actions[agent]})")
     return Action(agent, wire.count(m, "episode"), wire.count(m, "step"), action, wire.count(m, "sent_ns"))
 
 
@@ -134,6 +139,16 @@ def _report(m: dict, team: TeamLayout, expected_agent: int) -> Report:
             type(v) is float and 0.0 <= v < float("inf") for v in faults.values()):
         raise WireError("malformed", f"report faults must map {', '.join(FAULTS)} to finite non-negative floats")
     return Report(agent, counters, latency, faults)
+
+
+def _box_action(m: dict, box) -> np.ndarray:
+    """A Box agent's action: a float32 vector of the Box's size, finite and within its bounds (the
+    agent clips, so anything outside is a broken or hostile sender, refused as a discrete one is)."""
+    action = wire.checked_array(m, "action", (box.dim,), np.float32)
+    if not np.isfinite(action).all() or (action < np.asarray(box.low)).any() or (action > np.asarray(box.high)).any():
+        raise WireError("bad_action", f"action {action.tolist()} is not finite or outside the Box "
+                                      f"[{list(box.low)}, {list(box.high)}]")
+    return action
 
 
 def _agent_field(m: dict, team: TeamLayout, expected: int) -> int:

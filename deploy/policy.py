@@ -15,12 +15,15 @@ import torch
 
 from a3c2 import run_dir
 from a3c2.config import Config
+from a3c2.gaussian_head import sample_gaussian
 from a3c2.networks import GroupNets, GroupSpec
 from a3c2.team import group_specs
+from a3c2.rollout import sample_actions
 from a3c2.team_builder import EnvShape
+from envs.box_actions import BoxActions
 
 # Parameter prefixes of the networks an agent executes with (the GRU actor has three parts).
-ACTING_PREFIXES = ("actor.", "actor_body.", "actor_gru_cell.", "actor_head.", "comm.")
+ACTING_PREFIXES = ("actor.", "actor_body.", "actor_gru_cell.", "actor_head.", "actor_log_std", "comm.")
 
 
 @dataclass
@@ -28,6 +31,7 @@ class AgentPolicy:
     spec: GroupSpec
     nets: GroupNets  # without its critic
     gru_size: int
+    box: BoxActions | None = None  # the agent's Box actions (a Gaussian head), None where Discrete
 
     @torch.no_grad()
     def message(self, obs: torch.Tensor) -> torch.Tensor:
@@ -40,14 +44,23 @@ class AgentPolicy:
     def logits(self, obs: torch.Tensor, rc: torch.Tensor, hidden: torch.Tensor | None):
         return self.nets.logits(obs, rc, hidden)
 
+    @torch.no_grad()
+    def act(self, head: torch.Tensor, generator: torch.Generator, greedy: bool) -> int | np.ndarray:
+        """The action from the head's outputs [1, A], as training acts: an int, or a Box agent's
+        float vector sampled from its Gaussian (the mean if greedy) and clipped into the Box."""
+        if self.box is None:
+            return int(sample_actions(head, generator, greedy)[0])
+        return self.box.clip(sample_gaussian(head, self.nets.actor_log_std, generator, greedy)[0].numpy())
+
 
 def policy_from_params(cfg: Config, shape: EnvShape, agent: int, params: dict) -> AgentPolicy:
     """The agent's policy from parameter arrays by group: its group's actor and communication
     tensors are copied in; one that is missing or of another shape is a ConfigError."""
     specs = group_specs(cfg, shape.num_agents, shape.roles, shape.obs_dims, shape.num_actions, shape.state_dim,
-                        shape.graph_roles)
+                        shape.graph_roles, shape.continuous)
     spec = next(s for s in specs if agent in s.agents)
     nets = GroupNets(spec, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru, with_critic=False)
+    box = shape.action_boxes[agent] if shape.action_boxes else None
     acting = {n: a for n, a in params.get(spec.name, {}).items() if n.startswith(ACTING_PREFIXES)}
     expected = {spec.name: {n: (tuple(p.shape), "float32") for n, p in nets.named_parameters()}}
     run_dir.check_params({spec.name: acting}, expected, groups_must_match=False)
@@ -55,7 +68,7 @@ def policy_from_params(cfg: Config, shape: EnvShape, agent: int, params: dict) -
         for name, p in nets.named_parameters():
             p.copy_(torch.from_numpy(np.array(acting[name], np.float32)))
     nets.eval()
-    return AgentPolicy(spec, nets, nets.gru_size)
+    return AgentPolicy(spec, nets, nets.gru_size, box)
 
 
 def load_agent_policy(path: Path, cfg: Config, shape: EnvShape, agent: int) -> AgentPolicy:

@@ -7,12 +7,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from gymnasium import spaces
 
 import envs
 from a3c2.channel import message_dim
 from a3c2.config import Config, DeployConfig
 from a3c2.wire import WireError
 from envs import contract
+from envs.box_actions import BoxActions
 
 
 @dataclass
@@ -30,9 +32,14 @@ class NodeOptions:
 class TeamLayout:
     agents: tuple[str, ...]
     obs_dims: tuple[int, ...]
-    num_actions: tuple[int, ...]
+    num_actions: tuple[int, ...]  # Discrete counts, or a Box agent's number of action values
     message_dim: int
     graph_roles: int = 0  # neighbour roles the environment's graph names (0: none)
+    action_boxes: tuple[BoxActions | None, ...] = ()  # each agent's Box actions, None where Discrete; () all
+
+    def box(self, agent: int) -> BoxActions | None:
+        """The agent's Box actions (its action travels as a float32 vector), or None (an int)."""
+        return self.action_boxes[agent] if self.action_boxes else None
 
     def index(self, name) -> int:
         """The index of an agent named in a payload; any other value is a WireError."""
@@ -51,12 +58,15 @@ class TeamLayout:
 
 def layout_of(env, cfg: Config) -> TeamLayout:
     agents = tuple(env.possible_agents)
+    boxes = tuple(BoxActions.of(env.action_space(a)) if isinstance(env.action_space(a), spaces.Box) else None
+                  for a in agents)
     return TeamLayout(
         agents=agents,
         obs_dims=tuple(int(np.prod(env.observation_space(a).shape)) for a in agents),
-        num_actions=tuple(int(env.action_space(a).n) for a in agents),
+        num_actions=tuple(box.dim if box is not None else int(env.action_space(a).n) for a, box in zip(agents, boxes)),
         message_dim=message_dim(cfg.channel, len(agents), cfg.model.comm_channels),
         graph_roles=contract.graph_roles(env),
+        action_boxes=boxes if any(box is not None for box in boxes) else (),
     )
 
 

@@ -140,8 +140,9 @@ class WorldCore:
         else:
             c.actions_defaulted += 1
             self._defaulted += 1
+        box = self.team.box(j)
         if self.miss_action == "last":
-            return self._last_action.get(j, 0)
+            return self._last_action.get(j, 0 if box is None else box.centre())
         return int(self.miss_action)
 
     def _book(self, rewards: dict) -> None:
@@ -157,6 +158,9 @@ class WorldCore:
 
 
 def check_miss_action(team: TeamLayout, miss_action: str | int) -> None:
+    if team.action_boxes and miss_action != "last":
+        raise ValueError(f"the miss action of a team with Box (continuous) actions must be 'last' (an agent's last "
+                         f"action, 0 clipped into its Box before it has one), got {miss_action!r}")
     if miss_action != "last" and not (isinstance(miss_action, int) and 0 <= miss_action < min(team.num_actions)):
         raise ValueError(f"the miss action must be 'last' or an action every agent has (0..{min(team.num_actions) - 1}), "
                          f"got {miss_action!r}")

@@ -8,12 +8,14 @@ generic vectorized form (it steps the copies one by one in Python).
 
 What A3C2 takes: ``Box`` observations of any shape up to ``MAX_OBS_VALUES`` values (flattened to
 one vector per agent; larger ones, images, are refused: ``large_observation``) and ``Discrete``
-actions; agents may join and leave during an episode (PettingZoo's ``agents``);
+or ``Box`` actions; agents may join and leave during an episode (PettingZoo's ``agents``);
 an optional ``communication_graph()`` (receiver -> the senders it hears) restricts hearing under
 ``--topology local``; an optional ``state()`` serves ``--centralized-critic``; an optional
 ``teams()`` ({name: [agent names]}) says who shares credit through the channel, else the teams are
 the agents' names without their index (``ImportedParallelEnv.teams``). Agents whose spaces differ
-get their own parameter groups (``ImportedParallelEnv.roles``). Continuous actions are not supported.
+get their own parameter groups (``ImportedParallelEnv.roles``). ``Box`` actions (continuous) train
+through a Gaussian policy head (``a3c2/gaussian_head.py``) where every agent acts in a Box; a team
+that mixes Box and Discrete agents is refused (``mixed_actions``).
 
 A name that cannot be imported, is not callable, does not return a ParallelEnv or returns one
 with spaces A3C2 cannot train on is an ``EnvSpecError`` with a one-line message.
@@ -157,6 +159,19 @@ def large_observation(name: str, agent: str, space: spaces.Box) -> str | None:
             "supersuit.color_reduction_v0, which wrap a ParallelEnv)")
 
 
+def mixed_actions(name: str, action_spaces: dict) -> str | None:
+    """The one line that refuses a team of Discrete and Box agents, or None. One team acts with one
+    policy head kind: its rollouts hold either integer or float actions, and its loss one kind of
+    log-probability (a mixed team would need both in every buffer and loss; not built)."""
+    boxes = [a for a, space in action_spaces.items() if isinstance(space, spaces.Box)]
+    discrete = [a for a in action_spaces if a not in boxes]
+    if not boxes or not discrete:
+        return None
+    return (f"environment {name!r} mixes Box (continuous) actions ({', '.join(boxes)}) and Discrete actions "
+            f"({', '.join(discrete)}); A3C2 trains a team whose agents all act in Box spaces or all in Discrete "
+            "ones (wrap the env so that every agent has the same kind of action space)")
+
+
 def make(path: str, **kwargs) -> "ImportedParallelEnv":
     env = build(path, kwargs)
     check(env)
@@ -172,7 +187,7 @@ def make_vec(path: str, num_envs: int, seed: int | None = None, **kwargs):
 
 def check(env: "ImportedParallelEnv") -> None:
     """What training relies on: fixed agents, Box observations (of at most MAX_OBS_VALUES values)
-    and Discrete actions per agent, the same spaces after reset, and reset returning an
+    and Discrete or Box actions per agent (one kind for the whole team), the same spaces after reset, and reset returning an
     observation of the right size for every live agent. Resets ``env`` once."""
     name = env.path
     agents = list(env.possible_agents)
@@ -190,9 +205,12 @@ def check(env: "ImportedParallelEnv") -> None:
         too_large = large_observation(name, a, obs_space)
         if too_large:
             raise EnvSpecError(too_large)
-        if not isinstance(act_space, spaces.Discrete):
+        if not isinstance(act_space, (spaces.Discrete, spaces.Box)):
             raise EnvSpecError(f"environment {name!r}: agent {a!r} acts in a {type(act_space).__name__} space; "
-                               "A3C2 takes Discrete actions (continuous actions are not supported)")
+                               "A3C2 takes Discrete actions or Box (continuous) actions")
+    mixed = mixed_actions(name, {a: act for a, (_, act) in before.items()})
+    if mixed:
+        raise EnvSpecError(mixed)
     try:
         result = env.reset(seed=0)
     except Exception as e:
@@ -214,6 +232,11 @@ def check(env: "ImportedParallelEnv") -> None:
         if got != want:
             raise EnvSpecError(f"environment {name!r}: agent {a!r}'s observation has {got} values, its space "
                                f"{before[a][0].shape} has {want}")
+
+
+def action_size(space) -> int:
+    """A Discrete space's count, a Box's number of values: what sizes an agent's policy head."""
+    return int(np.prod(space.shape)) if isinstance(space, spaces.Box) else int(space.n)
 
 
 # What the warnings say of teams found by ``ImportedParallelEnv.teams`` rather than declared.
@@ -250,8 +273,14 @@ class ImportedParallelEnv(ParallelEnv):
         return self.env.reset(seed=seed, options=options)
 
     def step(self, actions):
-        starts = {a: int(self.env.action_space(a).start) for a in actions}
-        return self.env.step({a: int(act) + starts[a] for a, act in actions.items()})
+        return self.env.step({a: self._env_action(a, act) for a, act in actions.items()})
+
+    def _env_action(self, agent, action):
+        """A Discrete action offset by the space's start; a Box action as the float vector it is."""
+        space = self.env.action_space(agent)
+        if isinstance(space, spaces.Box):
+            return np.asarray(action, space.dtype).reshape(space.shape)
+        return int(action) + int(space.start)
 
     def render(self):
         return self.env.render()
@@ -267,7 +296,7 @@ class ImportedParallelEnv(ParallelEnv):
         own = getattr(self.env, "roles", None)
         if own is not None:
             return tuple(own)
-        kinds = [(contract.agent_kind(a), tuple(self.env.observation_space(a).shape), int(self.env.action_space(a).n))
+        kinds = [(contract.agent_kind(a), tuple(self.env.observation_space(a).shape), action_size(self.env.action_space(a)))
                  for a in self.possible_agents]
         spaces_of: dict[str, set] = {}
         for kind, shape, n in kinds:

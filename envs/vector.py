@@ -13,9 +13,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from gymnasium import spaces
 
 from envs import contract
 from envs.action_check import check_actions
+from envs.box_actions import BoxActions, check_box_actions
 from envs.core import BatchedCore
 
 
@@ -46,7 +48,9 @@ class VecEnv:
     num_envs: int
     num_agents: int
     obs_dims: tuple[int, ...]  # true observation size per agent (obs arrays are padded to the max)
-    num_actions: tuple[int, ...]
+    num_actions: tuple[int, ...]  # outputs of each agent's policy head: its Discrete count, or the
+    # size of its action vector where ``action_boxes`` says it acts in a Box
+    action_boxes: tuple[BoxActions | None, ...]  # each agent's Box actions, None where Discrete
     roles: tuple[str, ...]  # agents with the same role may share networks
     state_dim: int
     has_graph: bool
@@ -59,6 +63,11 @@ class VecEnv:
     @property
     def obs_dim(self) -> int:
         return max(self.obs_dims)
+
+    @property
+    def continuous(self) -> bool:
+        """The team acts with float vectors [B, J, A] (Box actions), not integers [B, J]."""
+        return any(box is not None for box in self.action_boxes)
 
     def reset(self, seed: int | None = None) -> VecStep:
         raise NotImplementedError
@@ -115,6 +124,7 @@ class NativeVecEnv(VecEnv):
         self.num_agents = core.num_agents
         self.obs_dims = tuple(core.obs_dims)
         self.num_actions = tuple(core.num_actions)
+        self.action_boxes = (None,) * self.num_agents  # the native cores are all Discrete
         self.roles = tuple(core.roles)
         self.state_dim = core.state_dim
         self.has_graph = core.has_graph
@@ -177,7 +187,10 @@ class ParallelVecEnv(VecEnv):
         self.num_agents = len(self.agent_names)
         self._index = {a: j for j, a in enumerate(self.agent_names)}
         self.obs_dims = tuple(int(np.prod(first.observation_space(a).shape)) for a in self.agent_names)
-        self.num_actions = tuple(int(first.action_space(a).n) for a in self.agent_names)
+        self.action_boxes = tuple(BoxActions.of(first.action_space(a)) if isinstance(first.action_space(a), spaces.Box)
+                                  else None for a in self.agent_names)
+        self.num_actions = tuple(box.dim if box is not None else int(first.action_space(a).n)
+                                 for a, box in zip(self.agent_names, self.action_boxes))
         self.roles = contract.roles(first, self.num_agents)
         self.has_graph = contract.restricts_hearing(first)
         self.graph_roles = contract.graph_roles(first)
@@ -199,7 +212,10 @@ class ParallelVecEnv(VecEnv):
 
     def step(self, actions: np.ndarray) -> VecStep:
         actions = np.asarray(actions)
-        check_actions(self.name, actions, self.num_actions, self._alive, self.agent_names)
+        if self.continuous:
+            check_box_actions(self.name, actions, self.action_boxes, self._alive, self.agent_names)
+        else:
+            check_actions(self.name, actions, self.num_actions, self._alive, self.agent_names)
         b_, j_ = self.num_envs, self.num_agents
         rewards = np.zeros((b_, j_), np.float32)
         agent_done = np.zeros((b_, j_), bool)
@@ -207,7 +223,7 @@ class ParallelVecEnv(VecEnv):
         truncated = np.zeros(b_, bool)
         episodes = []
         for b, env in enumerate(self.envs):
-            acts = {a: int(actions[b, self._index[a]]) for a in env.agents}
+            acts = {a: self._env_action(actions[b, self._index[a]], a) for a in env.agents}
             obs, rew, term, trunc, infos = env.step(acts)
             self._obs[b] = 0.0
             self._alive[b] = False
@@ -233,6 +249,13 @@ class ParallelVecEnv(VecEnv):
     def close(self) -> None:
         for env in self.envs:
             env.close()
+
+    def _env_action(self, action: np.ndarray, agent: str):
+        """One agent's action as its space takes it: an int, or its float vector in the Box's shape."""
+        box = self.action_boxes[self._index[agent]]
+        if box is None:
+            return int(action)
+        return np.asarray(action[: box.dim], np.float32).reshape(box.shape)
 
     def _reset_copy(self, b: int, seed: int | None) -> None:
         obs, _ = self.envs[b].reset(seed=seed)

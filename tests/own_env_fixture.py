@@ -9,7 +9,7 @@ target through the channel while the scouts are there.
 
 ``make_heard`` adds a ``communication_graph()``, ``make_one_team`` a ``teams()`` (all one team,
 where the default splits the scouts from the runner by their names). The other factories are the cases ``a3c2`` must
-refuse: a Dict observation, a Box action, spaces that change on reset, an image observation, AEC
+refuse: a Dict observation, a Box action beside Discrete ones (a mixed team), spaces that change on reset, an image observation, AEC
 envs (turn-based or parallelizable, each with its own advice), and a factory that returns something else.
 """
 
@@ -107,8 +107,10 @@ class _DictObs(Relay):
 
 
 class _BoxAction(Relay):
+    """The runner acts in a Box, the scouts in Discrete spaces: a team of both kinds is refused."""
+
     def action_space(self, agent):
-        return spaces.Box(-1.0, 1.0, (2,), np.float32)
+        return spaces.Box(-1.0, 1.0, (2,), np.float32) if agent == RUNNER else super().action_space(agent)
 
 
 class _ChangingSpaces(Relay):

@@ -1,0 +1,84 @@
+"""Continuous actions: the record of an agent's ``Box`` action space, clipping into its bounds and the
+validation of a batch of float actions (the discrete counterpart is ``envs.action_check``).
+
+A team's float actions travel as one array [..., J, A] with A the largest action vector; an agent
+with a smaller Box uses its first ``dim`` entries (the rest are padding, never looked at).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+
+@dataclass(frozen=True)
+class BoxActions:
+    """One agent's Box action space as numbers (a frozen record, so it can sit in EnvShape)."""
+
+    low: tuple[float, ...]  # flattened, one per action value (-inf where unbounded)
+    high: tuple[float, ...]
+    shape: tuple[int, ...]  # the space's own shape: a flat action is reshaped to it for the env
+
+    @classmethod
+    def of(cls, space: spaces.Box) -> "BoxActions":
+        low = np.broadcast_to(space.low, space.shape).astype(np.float64).ravel()
+        high = np.broadcast_to(space.high, space.shape).astype(np.float64).ravel()
+        return cls(tuple(low.tolist()), tuple(high.tolist()), tuple(int(s) for s in space.shape))
+
+    @property
+    def dim(self) -> int:
+        return len(self.low)
+
+    def clip(self, action) -> np.ndarray:
+        """The first ``dim`` values of ``action`` clipped into the bounds, as float32."""
+        flat = np.asarray(action, np.float64).ravel()[: self.dim]
+        return np.clip(flat, self.low, self.high).astype(np.float32)
+
+    def centre(self) -> np.ndarray:
+        """What an agent does when it has no action of its own (deploy's missed step): 0 clipped in."""
+        return self.clip(np.zeros(self.dim))
+
+
+def team_bounds(boxes, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """low, high [J, width] of a team's Box agents (padding entries: unbounded)."""
+    low = np.full((len(boxes), width), -np.inf)
+    high = np.full((len(boxes), width), np.inf)
+    for j, box in enumerate(boxes):
+        if box is not None:
+            low[j, : box.dim], high[j, : box.dim] = box.low, box.high
+    return low, high
+
+
+def clip_team_actions(actions: np.ndarray, boxes) -> np.ndarray:
+    """[..., J, A] float actions clipped into each agent's bounds (float32)."""
+    low, high = team_bounds(boxes, actions.shape[-1])
+    return np.clip(actions, low, high).astype(np.float32)
+
+
+def check_box_actions(env_name: str, actions: np.ndarray, boxes, alive: np.ndarray, agent_names) -> None:
+    """Raise ValueError naming the agent if a live agent's action is not finite or outside its Box.
+
+    ``actions`` is [B, J, A] of floats (A at least every agent's dim); absent agents' entries are
+    not looked at. As for discrete actions, a wrong action is an error: the policy clips, the env
+    never does."""
+    b, j = alive.shape
+    width = max(box.dim for box in boxes)
+    if actions.ndim != 3 or actions.shape[:2] != (b, j) or actions.shape[2] < width:
+        raise ValueError(f"{env_name}: continuous actions must have shape {(b, j, width)} (envs, agents, values), "
+                         f"got {actions.shape}")
+    if actions.dtype.kind != "f":
+        raise ValueError(f"{env_name}: continuous actions must be floats, got dtype {actions.dtype}")
+    low, high = team_bounds(boxes, actions.shape[2])
+    valid = np.ones(low.shape, bool)
+    for k, box in enumerate(boxes):
+        valid[k, box.dim:] = False
+    values = actions.astype(np.float64)
+    bad = (~np.isfinite(values) | (values < low) | (values > high)) & valid & alive[..., None]
+    if bad.any():
+        env_i, agent_i, value_i = np.argwhere(bad)[0]
+        box = boxes[agent_i]
+        raise ValueError(f"{env_name}: action value {float(actions[env_i, agent_i, value_i])} (entry {value_i}) for "
+                         f"agent {agent_names[agent_i]} (env copy {env_i}) is outside its Box "
+                         f"[{box.low[value_i]}, {box.high[value_i]}] or not finite")

@@ -1,0 +1,209 @@
+"""Box (continuous) actions: the Gaussian head's numbers, the exact communication gradient through
+it, the env side (validation, clipping, random policy), and a Box team that trains, evaluates, acts
+from the Python API and deploys (serial) with float actions."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+
+import envs
+from a3c2 import api
+from a3c2.evaluation import evaluate
+from a3c2.gaussian_head import gaussian_entropy, gaussian_log_prob, sample_gaussian
+from a3c2.loss import a3c2_loss
+from a3c2.policy_bounds import random_policy
+from a3c2.team import Team, group_specs
+from a3c2.team_builder import EnvShape, build_team
+from a3c2.channel import Channel
+from a3c2.wire import WireError
+from deploy.messages import Action, decode_from_agent, encode_action
+from deploy.serial import run_serial
+from deploy.team_layout import team_layout
+from envs.box_actions import BoxActions, check_box_actions, clip_team_actions
+from tests.algo_fixtures import tiny_config, tiny_rollout
+from tests.test_comm_gradient import finite_difference_check
+
+ECHO = "tests.box_env_fixture:make"
+
+
+# --------------------------------------------------------------------------- the head's numbers
+
+
+def test_log_prob_and_entropy_are_the_gaussians_by_hand():
+    mean = torch.tensor([[0.5, -1.0, 9.0]], dtype=torch.float64)
+    log_std = torch.tensor([0.0, math.log(2.0), 3.0], dtype=torch.float64)
+    action = torch.tensor([[1.5, 0.0, -7.0]], dtype=torch.float64)
+    mask = torch.tensor([1.0, 1.0, 0.0], dtype=torch.float64)  # the last entry is padding
+    # N(1.5 | 0.5, 1): -0.5 - log sqrt(2 pi); N(0 | -1, 2^2): -0.5 * 0.25 - log 2 - log sqrt(2 pi)
+    by_hand = (-0.5 - 0.5 * math.log(2 * math.pi)) + (-0.125 - math.log(2.0) - 0.5 * math.log(2 * math.pi))
+    assert gaussian_log_prob(mean, log_std, action, mask).item() == pytest.approx(by_hand, rel=1e-12)
+    # Entropy of N(., s^2): 0.5 * log(2 pi e s^2), summed over the two real entries.
+    entropy = 0.5 * math.log(2 * math.pi * math.e) + 0.5 * math.log(2 * math.pi * math.e * 4.0)
+    assert gaussian_entropy(log_std, mask).item() == pytest.approx(entropy, rel=1e-12)
+    reference = torch.distributions.Normal(mean[0, :2], log_std[:2].exp())
+    assert gaussian_log_prob(mean, log_std, action, mask).item() == pytest.approx(
+        reference.log_prob(action[0, :2]).sum().item(), rel=1e-12)
+
+
+def test_sampling_draws_mean_plus_std_noise_and_greedy_is_the_mean():
+    mean, log_std = torch.full((20000, 2), 0.3), torch.tensor([math.log(0.5), math.log(2.0)])
+    draws = sample_gaussian(mean, log_std, torch.Generator().manual_seed(0))
+    assert draws.mean(0).tolist() == pytest.approx([0.3, 0.3], abs=0.05)
+    assert draws.std(0).tolist() == pytest.approx([0.5, 2.0], rel=0.03)
+    torch.testing.assert_close(sample_gaussian(mean, log_std, torch.Generator(), greedy=True), mean)
+
+
+# --------------------------------------------------------------------------- the exact gradient
+
+
+def box_team(cfg, num_agents=3, obs_dim=2, dims=(2, 2, 2), roles=None, seed=0):
+    torch.manual_seed(seed)
+    roles = roles or tuple(f"agent{j}" for j in range(num_agents))
+    specs = group_specs(cfg, num_agents, roles, (obs_dim,) * num_agents, dims, 0, continuous=(True,) * num_agents)
+    team = Team(cfg, specs, num_agents).double()
+    with torch.no_grad():  # log-stds away from their shared start, so each agent's own one is checked
+        for k, nets in enumerate(team.groups.values()):
+            nets.actor_log_std.add_(0.1 * (k + 1))
+    return team, Channel(cfg.channel, num_agents, cfg.model.comm_channels)
+
+
+def box_rollout(cfg, width=2, **kw):
+    ro = tiny_rollout(cfg, **kw)
+    t, b, j = ro.rewards.shape
+    ro.actions = torch.from_numpy(np.random.default_rng(5).normal(size=(t, b, j, width)))
+    return ro
+
+
+@pytest.mark.parametrize("channel", [{}, {"receive": "mean"}, {"noise": 0.3}, {"p_jumble": 0.5}])
+def test_comm_gradient_of_a_box_team_matches_finite_differences(channel):
+    cfg = tiny_config(**channel)
+    team, ch = box_team(cfg)
+    jumbled = None
+    if cfg.channel.p_jumble:
+        jumbled = np.zeros((4, 2, 3, 3), bool)
+        jumbled[1:, :, 1, 0] = True
+    ro = box_rollout(cfg, noise=cfg.channel.noise > 0, jumbled=jumbled)
+    assert team.continuous
+    for group in team.groups:
+        assert finite_difference_check(team, ch, ro, cfg, group) > 0
+    assert sum(p.grad.abs().sum().item() for p in team.groups["agent0"].comm.parameters()) > 0, \
+        "the receivers' Gaussian policy loss must reach the sender's communication network"
+
+
+def test_log_std_gradient_matches_finite_differences_with_padded_actions():
+    # Agents with Box actions of 1, 2 and 3 values: the padding entries must count nothing.
+    cfg = tiny_config()
+    team, ch = box_team(cfg, dims=(1, 2, 3))
+    ro = box_rollout(cfg, width=3)
+    team.zero_grad()
+    a3c2_loss(team, ch, ro, cfg.train).total.backward()
+    for name, nets in team.groups.items():
+        p = nets.actor_log_std
+        for i in range(p.numel()):
+            old = p.data[i].item()
+            losses = []
+            for step in (1e-6, -1e-6):
+                p.data[i] = old + step
+                losses.append(float(a3c2_loss(team, ch, ro, cfg.train).total.detach()))
+            p.data[i] = old
+            assert p.grad[i].item() == pytest.approx((losses[0] - losses[1]) / 2e-6, rel=1e-4, abs=1e-8), name
+    padded = ro.actions.clone()
+    padded[..., 0, 1:] = 99.0  # agent 0 has one action value: the others are padding
+    ro_padded = box_rollout(cfg, width=3)
+    ro_padded.actions = padded
+    same = a3c2_loss(team, ch, ro, cfg.train).total.item()
+    assert a3c2_loss(team, ch, ro_padded, cfg.train).total.item() == pytest.approx(same, rel=1e-12)
+
+
+# --------------------------------------------------------------------------- the env side
+
+
+def test_box_actions_are_checked_not_clipped_by_the_env_and_clipped_by_the_policy():
+    vec = envs.make_vec(ECHO, 2, seed=0)
+    assert vec.continuous and vec.num_actions == (2, 2) and vec.action_boxes[0].low == (-1.0, -1.0)
+    vec.reset()
+    with pytest.raises(ValueError, match="echo_1.*outside its Box"):
+        vec.step(np.array([[[0, 0], [0, 1.5]], [[0, 0], [0, 0]]], np.float32))
+    with pytest.raises(ValueError, match="must be floats"):
+        vec.step(np.zeros((2, 2, 2), np.int64))
+    clipped = clip_team_actions(np.array([[[3.0, -3.0], [0.5, 0.0]]]), vec.action_boxes)
+    assert clipped.tolist() == [[[1.0, -1.0], [0.5, 0.0]]]
+    act = random_policy(vec, 0)
+    for _ in range(10):
+        actions = act(vec)
+        assert actions.shape == (2, 2, 2) and np.abs(actions).max() <= 1.0
+        vec.step(actions)
+    vec.close()
+
+
+def test_unbounded_box_entries_are_checked_for_finiteness_only():
+    box = BoxActions.of(spaces.Box(np.array([-np.inf, 0.0], np.float32), np.array([np.inf, 1.0], np.float32)))
+    check_box_actions("e", np.array([[[1e6, 0.5]]], np.float32), [box], np.ones((1, 1), bool), ["a"])
+    with pytest.raises(ValueError, match="not finite"):
+        check_box_actions("e", np.array([[[np.nan, 0.5]]], np.float32), [box], np.ones((1, 1), bool), ["a"])
+    assert box.centre().tolist() == [0.0, 0.0]
+
+
+# --------------------------------------------------------------------------- end to end
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("box") / "echo"
+    cfg = api.make_config(env=ECHO, max_steps=0, max_time=20, envs_per_worker=16, workers=1, comm_channels=4,
+                          t_max=5, lr=3e-3, gamma=0.9, lr_schedule="constant")
+    line = api.train(cfg, out)
+    return cfg, out, line
+
+
+def test_a_box_team_trains_evaluates_and_acts_in_bounds(trained):
+    cfg, out, line = trained
+    assert line["env_steps"] > 0 and math.isfinite(line["loss/entropy"])
+    result = api.evaluate(out, episodes=50)
+    assert math.isfinite(result["return_mean"]) and math.isfinite(result["return_std"])
+    policy = api.load_policy(out, greedy=False, seed=1)
+    env = envs.make(ECHO)
+    obs, _ = env.reset(seed=2)
+    while env.agents:
+        actions = policy.act(obs)
+        assert set(actions) == set(obs)
+        for a in actions.values():
+            assert a.dtype == np.float32 and a.shape == (2,) and np.abs(a).max() <= 1.0
+        obs, *_ = env.step(actions)
+
+
+def test_greedy_python_api_replays_evaluate(trained):
+    _, out, _ = trained
+    expected = api.evaluate(out, episodes=1, seed=7)["return_mean"]
+    policy = api.load_policy(out)
+    env = envs.make(ECHO)
+    obs, _ = env.reset(seed=7)
+    total = 0.0
+    while env.agents:
+        obs, rewards, *_ = env.step(policy.act(obs))
+        total += max(rewards.values())  # a shared team reward, counted once
+    assert total == pytest.approx(expected, rel=1e-5, abs=1e-6)
+
+
+def test_serial_deploy_of_a_box_team_replays_evaluate(trained):
+    cfg, _, _ = trained
+    team = build_team(cfg, EnvShape.probe(cfg), seed=1)
+    deployed = run_serial(cfg, team.param_arrays(), 6, seed=3)
+    expected = evaluate(cfg, team, 6, seed=3, greedy=True, num_envs=1)
+    assert deployed["episodes"] == 6
+    assert deployed["return_mean"] == pytest.approx(expected["return_mean"], rel=1e-5, abs=1e-6)
+    assert deployed["channel"]["messages_delivered"] > 0
+
+
+def test_box_actions_travel_as_float_vectors_and_bad_ones_are_refused(trained):
+    cfg, _, _ = trained
+    layout = team_layout(cfg)
+    good = decode_from_agent(encode_action("t", layout, Action(1, 0, 2, np.array([0.25, -1.0], np.float32), 9)),
+                             "t", layout, 1)
+    assert good.action.dtype == np.float32 and good.action.tolist() == [0.25, -1.0]
+    for bad in (np.array([0.0, 1.5], np.float32), np.array([0.0], np.float32), np.array([np.nan, 0.0], np.float32)):
+        with pytest.raises(WireError):
+            decode_from_agent(encode_action("t", layout, Action(1, 0, 2, bad, 9)), "t", layout, 1)

@@ -129,11 +129,12 @@ def table(results: list[dict]) -> str:
 
 def row(name: str, what: str, runs: list[dict]) -> str:
     v = [good_return(name, r["eval"]) if what == "good team" else r["eval"]["return_mean"] for r in runs]
-    se = np.std(v, ddof=1) / np.sqrt(len(v)) if len(v) > 1 else float("nan")
+    std = float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")  # over seeds, as RESULTS.md counts
+    se = std / np.sqrt(len(v))
     trained = [r for r in runs if "env_steps" in r]
     steps = f"{min(r['env_steps'] for r in trained):,} to {max(r['env_steps'] for r in trained):,}" if trained else "-"
     wall = f"{min(r['wall_s'] for r in trained):.0f} to {max(r['wall_s'] for r in trained):.0f} s" if trained else "-"
-    return (f"{len(v)} | {np.mean(v):.2f} ± {np.std(v):.2f} ({se:.2f}) | {', '.join(f'{x:.2f}' for x in v)} "
+    return (f"{len(v)} | {np.mean(v):.2f} ± {std:.2f} ({se:.2f}) | {', '.join(f'{x:.2f}' for x in v)} "
             f"| {steps} | {wall}")
 
 

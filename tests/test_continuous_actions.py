@@ -153,7 +153,7 @@ def test_unbounded_box_entries_are_checked_for_finiteness_only():
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("box") / "echo"
-    cfg = api.make_config(env=ECHO, max_steps=0, max_time=20, envs_per_worker=16, workers=1, comm_channels=4,
+    cfg = api.make_config(env=ECHO, max_steps=8000, envs_per_worker=16, workers=1, comm_channels=4,
                           t_max=5, lr=3e-3, gamma=0.9, lr_schedule="constant")
     line = api.train(cfg, out)
     return cfg, out, line

@@ -31,14 +31,13 @@ from pathlib import Path
 
 import torch
 from torchrl.collectors import SyncDataCollector
-from torchrl.envs import PettingZooWrapper, SerialEnv
+from torchrl.envs import SerialEnv
 from torchrl.envs.utils import RandomPolicy
 
 import envs
 from a3c2.baselines.batched_env import BatchedCoreEnv
-from a3c2.baselines.fixed_team import FixedTeamEnv
 from a3c2.baselines.runner import BaselineRun, run_baseline
-from a3c2.baselines.task import VARYING_TEAMS, _role_groups
+from a3c2.baselines.task import VARYING_TEAMS, wrapped_copy
 
 STEPS_PER_BATCH = 50
 
@@ -48,13 +47,7 @@ def batched_env(name: str, b: int):
 
 
 def serial_env(name: str, b: int):
-    def make(k: int):
-        def build():
-            env = FixedTeamEnv(envs.make(name), pad_team=name in VARYING_TEAMS, continuous_actions=False)
-            return PettingZooWrapper(env, return_state=True, categorical_actions=True, group_map=_role_groups(env),
-                                     seed=1 + k)
-        return build
-    return SerialEnv(b, [make(k) for k in range(b)])
+    return SerialEnv(b, [lambda k=k: wrapped_copy(name, {}, 1 + k) for k in range(b)])
 
 
 def collection_rate(env, repeats: int) -> float:

@@ -9,13 +9,13 @@ import pytest
 import torch
 
 pytest.importorskip("torchrl")
-from torchrl.envs import PettingZooWrapper, SerialEnv  # noqa: E402
+from torchrl.envs import SerialEnv  # noqa: E402
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 
 import envs  # noqa: E402
 from a3c2.baselines.batched_env import BatchedCoreEnv  # noqa: E402
-from a3c2.baselines.fixed_team import EpisodeSink, FixedTeamEnv  # noqa: E402
-from a3c2.baselines.task import VARYING_TEAMS, A3C2EnvTask, _role_groups  # noqa: E402
+from a3c2.baselines.fixed_team import EpisodeSink  # noqa: E402
+from a3c2.baselines.task import VARYING_TEAMS, A3C2EnvTask, wrapped_copy  # noqa: E402
 
 # Short episodes, so a few hundred steps cross several resets in every copy.
 SHORT = {"hidden-reward": {"search_limit": 8, "gather_limit": 4}, "traffic": {"step_limit": 40}, "pursuit": {"step_limit": 15},
@@ -25,15 +25,7 @@ B, SEED = 3, 11
 
 
 def wrapper_route(name: str, sink: EpisodeSink) -> SerialEnv:
-    def make(k: int):
-        def build():
-            env = FixedTeamEnv(envs.make(name, **SHORT[name]), pad_team=name in VARYING_TEAMS,
-                               continuous_actions=False, sink=sink)
-            return PettingZooWrapper(env, return_state=True, categorical_actions=True, group_map=_role_groups(env),
-                                     seed=SEED + k)
-        return build
-
-    return SerialEnv(B, [make(k) for k in range(B)])
+    return SerialEnv(B, [lambda k=k: wrapped_copy(name, SHORT[name], SEED + k, sink=sink) for k in range(B)])
 
 
 def batched_route(name: str, sink: EpisodeSink, num_envs: int = B, **kwargs) -> BatchedCoreEnv:

@@ -63,10 +63,8 @@ class A3C2EnvTask(TaskClass):
 
         def make() -> EnvBase:
             k = next(copies)
-            env = FixedTeamEnv(envs.make(self.name, **kwargs), pad_team=pad_team,
-                               continuous_actions=continuous_actions, sink=self.sink)
-            return PettingZooWrapper(env, return_state=True, categorical_actions=True, group_map=_role_groups(env),
-                                     seed=None if seed is None else seed + k, device=device)
+            return wrapped_copy(self.name, kwargs, None if seed is None else seed + k, continuous_actions,
+                                self.sink, device)
 
         return make
 
@@ -112,6 +110,16 @@ def _role_groups(env) -> dict[str, list[str]]:
     for agent, role in zip(env.possible_agents, contract.roles(env.env, len(env.possible_agents))):
         groups.setdefault(role, []).append(agent)
     return groups
+
+
+def wrapped_copy(name: str, kwargs: dict, seed: int | None, continuous_actions: bool = False,
+                 sink: EpisodeSink | None = None, device="cpu") -> PettingZooWrapper:
+    """One copy of the "pettingzoo" route: TorchRL's wrapper around ``FixedTeamEnv(envs.make(...))``,
+    agents grouped by role, reset once with ``seed`` when built."""
+    env = FixedTeamEnv(envs.make(name, **kwargs), pad_team=name in VARYING_TEAMS,
+                       continuous_actions=continuous_actions, sink=sink)
+    return PettingZooWrapper(env, return_state=True, categorical_actions=True, group_map=_role_groups(env),
+                             seed=seed, device=device)
 
 
 def default_route(name: str, kwargs: dict) -> str:

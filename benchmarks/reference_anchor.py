@@ -1,7 +1,7 @@
 """Summarise runs of the paper's reference implementation into an anchor file for this machine.
 
 The reference (a TensorFlow program, not part of this project) is run as
-``../shared/anchors/README-reference-runs.md`` describes, under ``../shared/anchors/launch.py``,
+``docs/anchors/README-reference-runs.md`` describes, under ``../shared/anchors/launch.py``,
 which logs every finished episode as one JSON line (``t`` seconds since launch, ``steps``,
 ``ret``). This script reads one or more such logs and writes them in the side-by-side anchor
 format that ``sample_efficiency.py --reference`` reads, so the reference's throughput can be

@@ -1,4 +1,5 @@
-"""Validation of discrete actions, a batch or one step's dict: a wrong action is an error, never clipped."""
+"""Validation of discrete actions, a batch or one step's dict: a wrong action is an error, never clipped
+(Box actions: envs/box_actions.py)."""
 
 from __future__ import annotations
 
@@ -41,13 +42,19 @@ def one_action(env_name: str, agent: str, action, num_actions: int) -> int:
 def action_dict(env_name: str, actions, live: list[str], num_actions: dict[str, int]) -> dict[str, int]:
     """A ParallelEnv step's actions, checked: a dict with an action for every live agent and no
     agent the env does not have (``num_actions``: every possible agent's action count)."""
+    check_action_keys(env_name, actions, live, num_actions,
+                      lambda agent: f"valid actions are 0..{num_actions[agent] - 1}")
+    return {a: one_action(env_name, a, actions[a], num_actions[a]) for a in live}
+
+
+def check_action_keys(env_name: str, actions, live: list[str], known, valid) -> None:
+    """A step's actions are a dict naming every live agent and only agents in ``known``;
+    ``valid(agent)`` says what a missing agent's action could have been."""
     if not isinstance(actions, dict):
         raise ValueError(f"{env_name}: actions must be a dict agent -> action, got {type(actions).__name__}")
-    unknown = [a for a in actions if a not in num_actions]
+    unknown = [a for a in actions if a not in known]
     if unknown:
-        raise ValueError(f"{env_name}: unknown agent(s) {unknown}; agents are {list(num_actions)}")
+        raise ValueError(f"{env_name}: unknown agent(s) {unknown}; agents are {list(known)}")
     missing = [a for a in live if a not in actions]
     if missing:
-        n = num_actions[missing[0]]
-        raise ValueError(f"{env_name}: no action for live agent {missing[0]}; valid actions are 0..{n - 1}")
-    return {a: one_action(env_name, a, actions[a], num_actions[a]) for a in live}
+        raise ValueError(f"{env_name}: no action for live agent {missing[0]}; {valid(missing[0])}")

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
+from envs.action_check import check_action_keys
+
 
 @dataclass(frozen=True)
 class BoxActions:
@@ -82,3 +84,24 @@ def check_box_actions(env_name: str, actions: np.ndarray, boxes, alive: np.ndarr
         raise ValueError(f"{env_name}: action value {float(actions[env_i, agent_i, value_i])} (entry {value_i}) for "
                          f"agent {agent_names[agent_i]} (env copy {env_i}) is outside its Box "
                          f"[{box.low[value_i]}, {box.high[value_i]}] or not finite")
+
+
+def box_action_dict(env_name: str, actions, live: list[str], boxes: dict) -> dict[str, np.ndarray]:
+    """A ParallelEnv step's Box actions, checked (every live agent, known agents only, each a finite
+    float vector of its Box's size inside the bounds), as flat float32 vectors."""
+    check_action_keys(env_name, actions, live, boxes, lambda agent: f"it acts in a Box of {boxes[agent].dim} values")
+    return {a: one_box_action(env_name, a, actions[a], boxes[a]) for a in live}
+
+
+def one_box_action(env_name: str, agent: str, action, box: BoxActions) -> np.ndarray:
+    """``action`` as a flat float32 vector, or a ValueError naming the agent and its Box."""
+    arr = np.asarray(action)
+    if arr.dtype.kind not in "fiu" or arr.size != box.dim:
+        raise ValueError(f"{env_name}: action for {agent} must be {box.dim} floats (shape {box.shape}), got {action!r}")
+    flat = arr.astype(np.float64).ravel()
+    bad = ~np.isfinite(flat) | (flat < box.low) | (flat > box.high)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{env_name}: action value {flat[i]} (entry {i}) for agent {agent} is outside its Box "
+                         f"[{box.low[i]}, {box.high[i]}] or not finite")
+    return arr.astype(np.float32).ravel()

@@ -15,6 +15,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from envs.action_check import action_dict
+from envs.box_actions import box_action_dict
 from envs.hearing_graph import heard_roles, heard_senders
 from envs.space_seeding import seed_agent_spaces
 
@@ -51,6 +52,9 @@ class BatchedCore:
     has_graph: bool = False  # True where hearing is restricted (a per-step communication graph)
     graph_roles: int = 0  # R > 0 where the graph names each neighbour's role (values 1..R)
     shared_reward: bool = False  # every agent receives the same team reward (counted once)
+    # Each agent's Box actions (envs/box_actions.py), None where Discrete; () for an all-Discrete
+    # core. A core with Box agents takes float actions [B, J, A] in ``step``, A = max(num_actions).
+    action_boxes: tuple = ()
 
     def __init__(self, num_envs: int):
         if num_envs < 1:
@@ -83,7 +87,8 @@ class BatchedCore:
         raise NotImplementedError
 
     def step(self, actions: np.ndarray) -> StepResult:
-        """Apply actions [B, J] (ignored for absent agents) in every copy."""
+        """Apply actions [B, J] (ints; floats [B, J, A] where ``action_boxes``; ignored for absent
+        agents) in every copy."""
         raise NotImplementedError
 
     def state(self) -> np.ndarray:
@@ -132,6 +137,7 @@ class CoreParallelEnv(ParallelEnv):
         self.possible_agents = list(core.agent_names)
         self._index = {a: j for j, a in enumerate(self.possible_agents)}
         self._num_actions = {a: core.num_actions[j] for a, j in self._index.items()}
+        self._boxes = dict(zip(self.possible_agents, core.action_boxes)) if core.action_boxes else {}
         self.agents: list[str] = []
         self._over = True
 
@@ -142,7 +148,22 @@ class CoreParallelEnv(ParallelEnv):
 
     @functools.lru_cache(maxsize=None)
     def action_space(self, agent):
+        box = self._boxes.get(agent)
+        if box is not None:
+            return spaces.Box(np.array(box.low, np.float32), np.array(box.high, np.float32), box.shape, np.float32)
         return spaces.Discrete(self.core.num_actions[self._index[agent]])
+
+    def _batch(self, actions: dict, live: list[str]) -> np.ndarray:
+        """The live agents' checked actions as the core's one-copy batch: [1, J] ints or [1, J, A] floats."""
+        if self._boxes:
+            chosen = box_action_dict(self.core.name, actions, live, self._boxes)
+            batch = np.zeros((1, self.core.num_agents, max(self.core.num_actions)), np.float32)
+        else:
+            chosen = action_dict(self.core.name, actions, live, self._num_actions)
+            batch = np.zeros((1, self.core.num_agents), dtype=np.int64)
+        for agent, action in chosen.items():
+            batch[0, self._index[agent]] = action
+        return batch
 
     def reset(self, seed=None, options=None):
         self.core.reset_copies(np.array([0]), None if seed is None else [seed])
@@ -156,11 +177,7 @@ class CoreParallelEnv(ParallelEnv):
         if self._over:
             raise RuntimeError(f"{self.core.name}: step() called after the episode ended; call reset()")
         before = self.agents
-        chosen = action_dict(self.core.name, actions, before, self._num_actions)
-        batch = np.zeros((1, self.core.num_agents), dtype=np.int64)
-        for agent, action in chosen.items():
-            batch[0, self._index[agent]] = action
-        result = self.core.step(batch)
+        result = self.core.step(self._batch(actions, before))
         obs = self.core.observe()[0]
         rewards = {a: float(result.rewards[0, self._index[a]]) for a in before}
         over = bool(result.done[0])

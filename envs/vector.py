@@ -125,7 +125,7 @@ class NativeVecEnv(VecEnv):
         self.num_agents = core.num_agents
         self.obs_dims = tuple(core.obs_dims)
         self.num_actions = tuple(core.num_actions)
-        self.action_boxes = (None,) * self.num_agents  # the native cores are all Discrete
+        self.action_boxes = tuple(core.action_boxes) or (None,) * self.num_agents
         self.roles = tuple(core.roles)
         self.state_dim = core.state_dim
         self.has_graph = core.has_graph
@@ -146,7 +146,10 @@ class NativeVecEnv(VecEnv):
 
     def step(self, actions: np.ndarray) -> VecStep:
         actions = np.asarray(actions)
-        check_actions(self.name, actions, self.num_actions, self.core.alive(), self.agent_names)
+        if self.continuous:
+            check_box_actions(self.name, actions, self.action_boxes, self.core.alive(), self.agent_names)
+        else:
+            check_actions(self.name, actions, self.num_actions, self.core.alive(), self.agent_names)
         result = self.core.step(actions)
         rewards = result.rewards.astype(np.float32, copy=False)  # a float64 core's, as ParallelVecEnv
         self._book.add(rewards)

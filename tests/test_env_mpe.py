@@ -96,6 +96,9 @@ def test_action_spaces_and_roles(backend):
     assert tag.possible_agents == ["adversary_0", "adversary_1", "adversary_2"]
     assert tag.roles == ("adversary",) * 3 and tag.shared_reward
     for name in NAMES:
+        if name == "mpe-spread":  # the one scenario with Box actions (mpe2's, 5 move weights)
+            assert make(name, continuous_actions=True).action_space("agent_0") == spaces.Box(0, 1, (5,))
+            continue
         with pytest.raises(ValueError, match="discrete"):
             make(name, continuous_actions=True)
     with pytest.raises(ValueError, match="one prey"):

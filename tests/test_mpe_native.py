@@ -30,6 +30,7 @@ LONG = [
     ("mpe-reference", {}, 2500),
     ("mpe-reference", {"builtin_comm": True}, 2500),
     ("mpe-tag", {}, 2500),  # tag has no built-in comm: one mode
+    ("mpe-spread", {"continuous_actions": True}, 2500),  # Box(0, 1, (5,)) actions
 ]
 # Other arguments, shorter: early ends (copies out of step), many agents (numpy's pairwise sums
 # from 8 landmarks on), other world sizes, a team reward, a differently tuned scripted prey.
@@ -47,6 +48,8 @@ SHORT = [
     ("mpe-spread", {"reward": "team_sum", "observe_agents": False, "collision_penalty": 5.0}, 300),
     ("mpe-spread", {"reward": "team_sum", "agent_radius": 0.5, "collision_penalty": 5.0}, 500),
     ("mpe-spread", {"N": 5, "builtin_comm": True, "agent_radius": 0.9}, 300),
+    ("mpe-spread", {"continuous_actions": True, "reward": "team_sum", "observe_agents": False}, 500),
+    ("mpe-spread", {"continuous_actions": True, "N": 4, "builtin_comm": True, "local_ratio": 0.2}, 300),
 ]
 
 
@@ -55,7 +58,17 @@ def ids(configs):
 
 
 def random_actions(rng, vec):
+    if vec.continuous:  # uniform in [0, 1], with the Box's edges 0 and 1 exactly among them
+        actions = rng.random((vec.num_envs, vec.num_agents, max(vec.num_actions)), dtype=np.float32)
+        return np.where(rng.random(actions.shape) < 0.1, np.round(actions), actions).astype(np.float32)
     return rng.integers(0, np.array(vec.num_actions)[None, :], size=(vec.num_envs, vec.num_agents))
+
+
+def random_action(rng, space):
+    """One agent's random action in its space (Discrete: an int; Box: float32 values in the bounds)."""
+    if hasattr(space, "n"):
+        return int(rng.integers(space.n))
+    return rng.uniform(space.low, space.high).astype(np.float32)
 
 
 @pytest.mark.parametrize("name,kw,steps", LONG + SHORT, ids=ids(LONG + SHORT))
@@ -64,7 +77,8 @@ def test_vectorized_native_equals_mpe2_step_for_step(name, kw, steps):
     native = envs.make_vec(name, COPIES, seed=seed, **kw)
     ref = envs.make_vec(name, COPIES, seed=seed, backend="mpe2", **kw)
     assert hasattr(native, "core") and not hasattr(ref, "core")  # NativeVecEnv, ParallelVecEnv
-    for attr in ("agent_names", "obs_dims", "num_actions", "roles", "state_dim", "has_graph", "shared_reward"):
+    for attr in ("agent_names", "obs_dims", "num_actions", "action_boxes", "roles", "state_dim", "has_graph",
+                 "shared_reward"):
         assert getattr(native, attr) == getattr(ref, attr), attr
     a, b = native.reset(), ref.reset()
     np.testing.assert_array_equal(a.obs, b.obs)
@@ -99,6 +113,7 @@ def test_single_env_native_equals_mpe2_with_float64_rewards(name, kw):
     native, ref = envs.make(name, **kw), envs.make(name, backend="mpe2", **kw)
     assert isinstance(native, CoreParallelEnv) and not isinstance(ref, CoreParallelEnv)
     assert native.possible_agents == ref.possible_agents
+    assert all(native.action_space(a) == ref.action_space(a) for a in native.possible_agents)
     rng = np.random.default_rng(7)
     for episode in range(12):
         seed = 40 + episode if episode % 3 == 0 else None  # seeded, then continuing the stream
@@ -111,7 +126,7 @@ def test_single_env_native_equals_mpe2_with_float64_rewards(name, kw):
         assert native.episode_metrics() == ref.episode_metrics()  # before any step: the initial state's
         while native.agents:
             assert native.agents == ref.agents
-            actions = {agent: int(rng.integers(native.action_space(agent).n)) for agent in native.agents}
+            actions = {agent: random_action(rng, native.action_space(agent)) for agent in native.agents}
             oa, ra, ta, ua, ia = native.step(actions)
             ob, rb, tb, ub, ib = ref.step(actions)
             for agent in oa:
@@ -213,8 +228,9 @@ def test_backend_switch_default_reference_and_fallback():
         with pytest.raises(UnsupportedArguments, match=f"^{name}: the native backend"):
             envs.make(name, backend="native", **kw)
     # Refused by both backends.
-    with pytest.raises(ValueError, match="discrete"):
-        envs.make("mpe-reference", continuous_actions=True)
+    for backend in ("native", "mpe2"):
+        with pytest.raises(ValueError, match="discrete"):
+            envs.make("mpe-reference", continuous_actions=True, backend=backend)
     with pytest.raises(TypeError):
         envs.make("mpe-tag", builtin_comm=True)  # tag has no built-in comm, on either backend
     for name in envs.names():
@@ -286,3 +302,30 @@ def test_bad_agent_radius_is_refused_by_both_backends(kw, match):
     for backend in (None, "mpe2"):
         with pytest.raises(ValueError, match=re.escape(match)):
             envs.make("mpe-spread", backend=backend, **kw)
+
+
+@pytest.mark.parametrize("backend", ["native", "mpe2"])
+def test_continuous_spread_refuses_actions_outside_its_box_in_one_line(backend):
+    env = envs.make("mpe-spread", continuous_actions=True, backend=backend)
+    env.reset(seed=0)
+    good = {a: np.full(5, 0.5, np.float32) for a in env.agents}
+    with pytest.raises(ValueError, match=r"^mpe-spread: action value 1.5 \(entry 2\) for agent agent_1 is outside "
+                                         r"its Box \[0.0, 1.0\] or not finite$"):
+        env.step(good | {"agent_1": np.array([0, 0, 1.5, 0, 0], np.float32)})
+    with pytest.raises(ValueError, match=r"^mpe-spread: action for agent_0 must be 5 floats"):
+        env.step(good | {"agent_0": 3})
+    with pytest.raises(ValueError, match=r"^mpe-spread: no action for live agent agent_2; it acts in a Box of 5"):
+        env.step({a: good[a] for a in ("agent_0", "agent_1")})
+    env.step(good)  # the refusals left the episode where it was
+
+
+def test_continuous_spread_moves_by_the_weights_difference_times_the_sensitivity():
+    """Hand-computed: from rest, a = (0, 0.25, 1, 0, 0.5) pushes by u = (1 - 0.25, 0.5 - 0) * 5, so
+    after one step (dt 0.1, damping applied to the zero velocity) the velocity is u * 0.1."""
+    core = SpreadCore(num_envs=1, continuous_actions=True, N=1)
+    core.pos[:] = [[[0.0], [0.0]], [[0.9], [0.9]]]  # the agent at the origin, its landmark far
+    core.vel[:] = 0.0
+    actions = np.array([[[0.0, 0.25, 1.0, 0.0, 0.5]]], np.float32)
+    core.step(actions)
+    np.testing.assert_allclose(core.vel[0, :, 0], [0.75 * 5 * 0.1, 0.5 * 5 * 0.1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(core.pos[0, :, 0], [0.0, 0.0], atol=0)  # position moves by the old velocity

@@ -13,6 +13,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from envs.action_check import action_dict, one_action
+from envs.box_actions import BoxActions, box_action_dict
 from envs.space_seeding import seed_agent_spaces
 
 HiddenPolicy = Callable[[np.ndarray], int]
@@ -54,11 +55,16 @@ class MPEAdapter(ParallelEnv):
         self.observation_spaces = {
             a: spaces.Box(-np.inf, np.inf, (self._obs_len[a],), np.float32) for a in self.possible_agents
         }
+        # continuous_actions=True (mpe-spread's silent movers): mpe2's own Box, passed through.
+        self._boxes = {a: BoxActions.of(raw.action_space(a)) for a in self.possible_agents
+                       if isinstance(raw.action_space(a), spaces.Box)}
         self.action_spaces = {
-            a: spaces.Discrete(silent_actions.get(a, int(raw.action_space(a).n))) for a in self.possible_agents
+            a: raw.action_space(a) if a in self._boxes
+            else spaces.Discrete(silent_actions.get(a, int(raw.action_space(a).n)))
+            for a in self.possible_agents
         }
         self._hidden_actions = {a: int(raw.action_space(a).n) for a in self._hidden}
-        self._num_actions = {a: int(space.n) for a, space in self.action_spaces.items()}
+        self._num_actions = {a: int(space.n) for a, space in self.action_spaces.items() if a not in self._boxes}
         self._start_episode()  # episode_metrics() is defined before the first reset too
 
     @property
@@ -93,7 +99,10 @@ class MPEAdapter(ParallelEnv):
     def step(self, actions: dict):
         if not self.agents:
             raise RuntimeError(f"{self.name}: step() called with no live agents; call reset()")
-        chosen = action_dict(self.name, actions, self.agents, self._num_actions)
+        if self._boxes:
+            chosen = box_action_dict(self.name, actions, self.agents, self._boxes)
+        else:
+            chosen = action_dict(self.name, actions, self.agents, self._num_actions)
         for a, policy in self._hidden.items():
             chosen[a] = self._hidden_action(a, policy)
         raw = self.raw

@@ -41,8 +41,9 @@ def refuse_unported(name: str, continuous_actions: bool = False, render_mode=Non
                     knn_mode: str = "compact") -> None:
     """The arguments of mpe2's scenarios that the native cores do not implement.
 
-    ``continuous_actions`` is refused by both backends (ValueError); the others only the mpe2
-    backend implements (``UnsupportedArguments``, on which ``envs.make`` falls back to it).
+    ``continuous_actions`` is refused by both backends of a scenario that does not implement it
+    (ValueError; mpe-spread does and passes False here); the others only the mpe2 backend
+    implements (``UnsupportedArguments``, on which ``envs.make`` falls back to it).
     ``knn_mode`` only matters under partial observability.
     """
     if continuous_actions:
@@ -92,6 +93,7 @@ class MPECore(BatchedCore):
         self._push_x = UNIT_MOVES[None, :, 0] * sensitivity[:, None]
         self._push_y = UNIT_MOVES[None, :, 1] * sensitivity[:, None]
         self._push_rows = np.arange(len(moving))[:, None]
+        self._sensitivity = sensitivity[:, None]  # [M, 1]
         speeds = [m.max_speed for m in moving]
         self._max_speed = (None if all(s is None for s in speeds)
                            else np.array([np.nan if s is None else s for s in speeds])[:, None])
@@ -137,11 +139,23 @@ class MPECore(BatchedCore):
         """Clear the per-episode state (metrics, words) of copies ``idx``."""
 
     # --- physics -----------------------------------------------------------------------
-    def _move(self, moves: np.ndarray) -> None:
-        """One mpe2 world step of every copy; ``moves`` [M, B]: each moving agent's move (0..4)."""
+    def _action_force(self, moves: np.ndarray) -> np.ndarray:
+        """[M, 2, B]: each moving agent's action force (mpe2's u, no noise), from ``moves`` [M, B]
+        (discrete moves 0..4) or [M, B, 5] (continuous_actions: five values in [0, 1])."""
         force = np.empty((moves.shape[0], 2, self.num_envs))
-        force[:, 0] = self._push_x[self._push_rows, moves]  # the action force (+ no noise)
-        force[:, 1] = self._push_y[self._push_rows, moves]
+        if moves.ndim == 3:
+            # _set_action: u[0] += a[2] - a[1], u[1] += a[4] - a[3] (differences in the action's
+            # own dtype, added to a float64 zero), then u *= sensitivity.
+            force[:, 0] = (0.0 + (moves[..., 2] - moves[..., 1]).astype(np.float64)) * self._sensitivity
+            force[:, 1] = (0.0 + (moves[..., 4] - moves[..., 3]).astype(np.float64)) * self._sensitivity
+        else:
+            force[:, 0] = self._push_x[self._push_rows, moves]
+            force[:, 1] = self._push_y[self._push_rows, moves]
+        return force
+
+    def _move(self, moves: np.ndarray) -> None:
+        """One mpe2 world step of every copy; ``moves`` as ``_action_force`` takes them."""
+        force = self._action_force(moves)
         if self._pairs:
             delta = self.pos[self._pair_a] - self.pos[self._pair_b]  # [P, 2, B]
             dist = np.sqrt(np.square(delta[:, 0]) + np.square(delta[:, 1]))

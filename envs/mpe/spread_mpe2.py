@@ -29,8 +29,6 @@ class SpreadEnv(MPEAdapter):
                  continuous_actions: bool = False, builtin_comm: bool = False, reward: str = "mpe2",
                  observe_agents: bool = True, collision_penalty: float = 1.0, agent_radius: float | None = None,
                  **scenario_kwargs):
-        if continuous_actions:
-            raise ValueError("mpe-spread: only discrete actions are supported (continuous_actions=False)")
         check_reward(reward)
         self.reward = reward
         self.collision_penalty = check_collision_penalty(collision_penalty, reward)
@@ -40,7 +38,7 @@ class SpreadEnv(MPEAdapter):
             raise ValueError("mpe-spread: agent_radius takes the place of mpe2's num_agent_neighbors and radius; "
                              "give one or the other")
         raw = mpe2_raw_env(N=N, local_ratio=local_ratio, max_cycles=max_cycles,
-                                       continuous_actions=False, **scenario_kwargs)
+                           continuous_actions=bool(continuous_actions), **scenario_kwargs)
         # Under partial observability mpe2 keeps one comm slot per observed neighbour.
         neighbours = scenario_kwargs.get("num_agent_neighbors") or N - 1
         comm = raw.world.dim_c * neighbours

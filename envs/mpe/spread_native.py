@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs.box_actions import BoxActions
 from envs.core import StepResult
 from envs.mpe.native_world import NUM_MOVES, Body, MPECore, refuse_unported
 from envs.poc.oracles import best_assignment
@@ -17,6 +18,9 @@ REWARDS = ("mpe2", "team_sum")
 AGENT_SIZE = 0.15
 CAPTURE_RADIUS = 0.1  # mpe2's Scenario.CAPTURE_RADIUS
 DIM_C = 2
+# continuous_actions=True: mpe2's Box(0, 1, (5,)) of a silent mover, one weight per move (no-op,
+# -x, +x, -y, +y); the action force is (a[2] - a[1], a[4] - a[3]) times the sensitivity.
+MOVE_WEIGHTS = BoxActions((0.0,) * NUM_MOVES, (1.0,) * NUM_MOVES, (NUM_MOVES,))
 # Beyond this many agents the least-travel pairing (over N! pairings) is not computed, and the
 # assignment metric is left out.
 ASSIGNMENT_MAX_N = 6
@@ -108,7 +112,7 @@ class SpreadCore(MPECore):
         check_reward(reward)
         self.reward = reward
         self.collision_penalty = check_collision_penalty(collision_penalty, reward)
-        refuse_unported(self.name, continuous_actions, render_mode, curriculum, num_agent_neighbors,
+        refuse_unported(self.name, False, render_mode, curriculum, num_agent_neighbors,
                         num_landmark_neighbors, radius, knn_mode)
         if not 0.0 <= local_ratio <= 1.0:
             raise ValueError(f"{self.name}: local_ratio is a proportion in [0, 1], got {local_ratio}")
@@ -125,7 +129,9 @@ class SpreadCore(MPECore):
         obs_dim = 4 + 2 * N + seen + (DIM_C * (N - 1) if self.builtin_comm else 0)
         self.obs_dims = (obs_dim,) * N
         self.world_obs_dims = self.obs_dims
-        self.num_actions = (NUM_MOVES,) * N
+        self.num_actions = (NUM_MOVES,) * N  # the Discrete moves, or continuous_actions' 5 values
+        self.continuous_actions = bool(continuous_actions)
+        self.action_boxes = (MOVE_WEIGHTS,) * N if self.continuous_actions else ()
         self.roles = ("agent",) * N
         self.state_dim = N * obs_dim
         self.shared_reward = local_ratio == 0 or reward == "team_sum"
@@ -161,7 +167,8 @@ class SpreadCore(MPECore):
         return self._agent_landmark().min(axis=0)
 
     def step(self, actions):
-        self._move(np.asarray(actions).T % NUM_MOVES)
+        actions = np.asarray(actions)
+        self._move(actions[:, :, :NUM_MOVES].transpose(1, 0, 2) if self.continuous_actions else actions.T % NUM_MOVES)
         closest = self._closest()
         team = 0.0 - closest[0]  # global_reward: rew = 0; rew -= min(dists), landmark by landmark
         for lm in range(1, self.N):

@@ -5,10 +5,7 @@ from __future__ import annotations
 
 import sys
 import types
-from contextlib import closing
 from pathlib import Path
-
-import numpy as np
 
 import envs
 from a3c2.algo.credit_teams import hearing_mask, warn_about_teams
@@ -19,7 +16,7 @@ from a3c2.run.trained_team import team_from_run
 from a3c2.runners.local_training import run_in_process
 from a3c2.tools.evaluation import evaluate as _evaluate
 from a3c2.tools.live_policy import TeamPolicy
-from envs import contract, imported
+from envs import imported
 
 __all__ = ["make_config", "train", "evaluate", "load_policy", "env_path", "TeamPolicy"]
 
@@ -118,13 +115,8 @@ def load_policy(run_dir, greedy: bool = True, seed: int = 0, p_loss: float | Non
     """The trained team of ``run_dir`` acting in one environment: ``policy.act(obs) -> actions``,
     ``policy.reset()`` at each episode start (see ``a3c2.tools.live_policy``)."""
     cfg, team, _ = _load(run_dir, p_loss, noise, p_jumble)
-    with closing(envs.make(cfg.env.name, **cfg.env.kwargs)) as env:
-        agents = list(env.possible_agents)
-        obs_dims = [int(np.prod(env.observation_space(a).shape)) for a in agents]
-        graph_roles = contract.graph_roles(env)
     shape = EnvShape.probe(cfg)
-    return TeamPolicy(cfg, team, agents, obs_dims, graph_roles, greedy=greedy, seed=seed,
-                      hearing=hearing_mask(cfg, shape.teams(cfg)), action_boxes=shape.action_boxes)
+    return TeamPolicy(cfg, team, shape, greedy=greedy, seed=seed, hearing=hearing_mask(cfg, shape.teams(cfg)))
 
 
 def _load(run_dir, p_loss, noise, p_jumble):

@@ -56,8 +56,7 @@ class AgentPolicy:
 def policy_from_params(cfg: Config, shape: EnvShape, agent: int, params: dict) -> AgentPolicy:
     """The agent's policy from parameter arrays by group: its group's actor and communication
     tensors are copied in; one that is missing or of another shape is a ConfigError."""
-    specs = group_specs(cfg, shape.num_agents, shape.roles, shape.obs_dims, shape.num_actions, shape.state_dim,
-                        shape.graph_roles, shape.continuous)
+    specs = group_specs(cfg, shape)
     spec = next(s for s in specs if agent in s.agents)
     nets = GroupNets(spec, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru, with_critic=False)
     box = shape.action_boxes[agent] if shape.action_boxes else None

@@ -6,14 +6,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-from gymnasium import spaces
-
 import envs
 from a3c2.algo.channel_draws import message_dim
+from a3c2.algo.env_shape import EnvShape
 from a3c2.config import Config, DeployConfig
 from a3c2.wire.codec import WireError
-from envs import contract
 from envs.box_actions import BoxActions
 
 
@@ -30,12 +27,33 @@ class NodeOptions:
 
 @dataclass(frozen=True)
 class TeamLayout:
-    agents: tuple[str, ...]
-    obs_dims: tuple[int, ...]
-    num_actions: tuple[int, ...]  # Discrete counts, or a Box agent's number of action values
+    """The env's shape (a3c2/algo/env_shape.py, the one record of it) and the message size."""
+
+    shape: EnvShape
     message_dim: int
-    graph_roles: int = 0  # neighbour roles the environment's graph names (0: none)
-    action_boxes: tuple[BoxActions | None, ...] = ()  # each agent's Box actions, None where Discrete; () all
+
+    @property
+    def agents(self) -> tuple[str, ...]:
+        return tuple(self.shape.agent_names)
+
+    @property
+    def obs_dims(self) -> tuple[int, ...]:
+        return self.shape.obs_dims
+
+    @property
+    def num_actions(self) -> tuple[int, ...]:
+        """Discrete counts, or a Box agent's number of action values."""
+        return self.shape.num_actions
+
+    @property
+    def graph_roles(self) -> int:
+        """Neighbour roles the environment's graph names (0: none)."""
+        return self.shape.graph_roles
+
+    @property
+    def action_boxes(self) -> tuple[BoxActions | None, ...]:
+        """Each agent's Box actions, None where Discrete; () where all are."""
+        return self.shape.action_boxes if any(b is not None for b in self.shape.action_boxes) else ()
 
     def box(self, agent: int) -> BoxActions | None:
         """The agent's Box actions (its action travels as a float32 vector), or None (an int)."""
@@ -58,17 +76,8 @@ class TeamLayout:
 
 
 def layout_of(env, cfg: Config) -> TeamLayout:
-    agents = tuple(env.possible_agents)
-    boxes = tuple(BoxActions.of(env.action_space(a)) if isinstance(env.action_space(a), spaces.Box) else None
-                  for a in agents)
-    return TeamLayout(
-        agents=agents,
-        obs_dims=tuple(int(np.prod(env.observation_space(a).shape)) for a in agents),
-        num_actions=tuple(box.dim if box is not None else int(env.action_space(a).n) for a, box in zip(agents, boxes)),
-        message_dim=message_dim(cfg.channel, len(agents), cfg.model.comm_channels),
-        graph_roles=contract.graph_roles(env),
-        action_boxes=boxes if any(box is not None for box in boxes) else (),
-    )
+    return TeamLayout(EnvShape.of_env(env, cfg.env.name),
+                      message_dim(cfg.channel, len(env.possible_agents), cfg.model.comm_channels))
 
 
 def make_env(cfg: Config):

@@ -6,9 +6,20 @@ import numpy as np
 import torch
 
 from a3c2.algo.channel import Channel
+from a3c2.algo.env_shape import EnvShape
 from a3c2.algo.rollout import Rollout
 from a3c2.algo.team_networks import Team, group_specs
 from a3c2.config import Config
+from envs.box_actions import BoxActions
+
+
+def sized_shape(num_agents: int, obs_dims, num_actions, roles=None, state_dim: int = 0, graph_roles: int = 0,
+                continuous: bool = False) -> EnvShape:
+    """An env's shape from its sizes alone (continuous: every agent acts in a Box [-1, 1]^num_actions[j])."""
+    roles = tuple(roles or ("agent",) * num_agents)
+    boxes = tuple(BoxActions((-1.0,) * a, (1.0,) * a, (a,)) for a in num_actions) if continuous else ()
+    return EnvShape("test", num_agents, tuple(obs_dims), tuple(num_actions), roles, state_dim, graph_roles,
+                    action_boxes=boxes)
 
 
 def tiny_config(cc=2, sharing="agent", **channel) -> Config:
@@ -24,8 +35,8 @@ def tiny_config(cc=2, sharing="agent", **channel) -> Config:
 
 def tiny_team(cfg: Config, num_agents=3, obs_dim=2, num_actions=3, seed=0, graph_roles=0) -> tuple[Team, Channel]:
     torch.manual_seed(seed)
-    specs = group_specs(cfg, num_agents, ("agent",) * num_agents, (obs_dim,) * num_agents,
-                        (num_actions,) * num_agents, 0, graph_roles)
+    specs = group_specs(cfg, sized_shape(num_agents, (obs_dim,) * num_agents, (num_actions,) * num_agents,
+                                         graph_roles=graph_roles))
     team = Team(cfg, specs, num_agents).double()
     return team, Channel(cfg.channel, num_agents, cfg.model.comm_channels, graph_roles)
 

@@ -82,8 +82,7 @@ def policy_steps(cfg, shape, team, steps: int, greedy: bool):
     agents = list(env.possible_agents)
     index = {a: j for j, a in enumerate(agents)}
     roles = contract.graph_roles(env)
-    policy = TeamPolicy(cfg, team, agents, shape.obs_dims, roles, greedy=greedy, seed=SEED,
-                        hearing=hearing_mask(cfg, shape.teams(cfg)), action_boxes=shape.action_boxes)
+    policy = TeamPolicy(cfg, team, shape, greedy=greedy, seed=SEED, hearing=hearing_mask(cfg, shape.teams(cfg)))
     obs, _ = env.reset(seed=SEED)
     seen = []
     for _ in range(steps):

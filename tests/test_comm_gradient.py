@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from a3c2.algo.loss import a3c2_loss
-from tests.algo_fixtures import tiny_config, tiny_rollout, tiny_team
+from tests.algo_fixtures import sized_shape, tiny_config, tiny_rollout, tiny_team
 
 
 def comm_params(team, group):
@@ -144,7 +144,7 @@ def test_centralized_critic_reads_the_state():
 
     cfg = tiny_config()
     cfg.model.centralized_critic = True
-    specs = group_specs(cfg, 3, ("agent",) * 3, (2,) * 3, (3,) * 3, state_dim=7)
+    specs = group_specs(cfg, sized_shape(3, (2,) * 3, (3,) * 3, state_dim=7))
     team = Team(cfg, specs, 3).double()
     assert team.groups["agent0"].critic[0].in_features == 7
     ro = tiny_rollout(cfg)

@@ -24,7 +24,7 @@ from deploy.serial import run_serial
 from deploy.team_layout import team_layout
 from envs.box_actions import BoxActions, check_box_actions, clip_team_actions
 from envs.random_policy import random_policy
-from tests.algo_fixtures import tiny_config, tiny_rollout
+from tests.algo_fixtures import sized_shape, tiny_config, tiny_rollout
 from tests.test_comm_gradient import finite_difference_check
 
 ECHO = "tests.box_env_fixture:make"
@@ -63,7 +63,7 @@ def test_sampling_draws_mean_plus_std_noise_and_greedy_is_the_mean():
 def box_team(cfg, num_agents=3, obs_dim=2, dims=(2, 2, 2), roles=None, seed=0):
     torch.manual_seed(seed)
     roles = roles or tuple(f"agent{j}" for j in range(num_agents))
-    specs = group_specs(cfg, num_agents, roles, (obs_dim,) * num_agents, dims, 0, continuous=(True,) * num_agents)
+    specs = group_specs(cfg, sized_shape(num_agents, (obs_dim,) * num_agents, dims, roles, continuous=True))
     team = Team(cfg, specs, num_agents).double()
     with torch.no_grad():  # log-stds away from their shared start, so each agent's own one is checked
         for k, nets in enumerate(team.groups.values()):

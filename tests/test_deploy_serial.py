@@ -69,7 +69,7 @@ def test_payloads_round_trip(layout):
     hears = np.array([1, 0, 1, 0], np.uint8)
     assert decode_observation(encode_observation(RUN, layout, observation(layout, prev_hears=hears)),
                               RUN, layout, 1).prev_hears.tolist() == hears.tolist()
-    roles = dataclasses.replace(layout, graph_roles=3)
+    roles = dataclasses.replace(layout, shape=dataclasses.replace(layout.shape, graph_roles=3))
     with_roles = np.array([3, 0, 1, 2], np.uint8)  # the sender's role for this receiver, 0: not heard
     assert decode_observation(encode_observation(RUN, roles, observation(roles, prev_hears=with_roles)),
                               RUN, roles, 1).prev_hears.tolist() == [3, 0, 1, 2]

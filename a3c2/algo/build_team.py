@@ -15,8 +15,7 @@ def build_team(cfg: Config, shape: EnvShape, seed: int | None = None) -> Team:
         torch.manual_seed(seed)
     if cfg.model.centralized_critic and shape.state_dim <= 0:
         raise ValueError(f"{shape.name} has no global state for a centralized critic")
-    specs = group_specs(cfg, shape.num_agents, shape.roles, shape.obs_dims, shape.num_actions, shape.state_dim,
-                        shape.graph_roles, shape.continuous)
+    specs = group_specs(cfg, shape)
     return Team(cfg, specs, shape.num_agents)
 
 

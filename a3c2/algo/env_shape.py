@@ -10,6 +10,7 @@ import envs
 from a3c2.algo.credit_teams import Teams, resolve_teams
 from a3c2.config import Config, ConfigError
 from envs.box_actions import BoxActions
+from envs.vector import ParallelVecEnv
 
 
 @dataclass(frozen=True)
@@ -46,6 +47,12 @@ class EnvShape:
         """The run's teams on this env (``a3c2/algo/credit_teams.py``): ``--team``, else the env's, else one."""
         names = self.agent_names or tuple(f"agent_{j}" for j in range(self.num_agents))
         return resolve_teams(cfg.channel.teams, names, {n: list(a) for n, a in self.env_teams}, self.teams_source)
+
+    @classmethod
+    def of_env(cls, env, name: str = "") -> "EnvShape":
+        """The shape of one PettingZoo ParallelEnv already built (a deployed world's): read through
+        the vectorized wrapper's one reading of spaces, so it is the shape training saw."""
+        return cls.of(ParallelVecEnv(lambda: env, 1, name=name))
 
     @classmethod
     def probe(cls, cfg: Config) -> "EnvShape":

@@ -7,31 +7,31 @@ import numpy as np
 import torch
 
 from a3c2.algo.channel_draws import message_dim, rc_dim
+from a3c2.algo.env_shape import EnvShape
 from a3c2.config import Config
 from a3c2.net.networks import GroupNets, GroupSpec
 
 
-def group_specs(cfg: Config, num_agents: int, roles, obs_dims, num_actions, state_dim: int,
-                graph_roles: int = 0, continuous=None) -> list[GroupSpec]:
-    """Groups by role (agents of a role share networks) or one per agent. ``continuous``: per agent,
-    whether it acts in a Box (a Gaussian head of ``num_actions[j]`` values); None: all Discrete."""
-    continuous = tuple(continuous) if continuous is not None else (False,) * num_agents
-    keys = [f"agent{j}" for j in range(num_agents)] if cfg.model.sharing == "agent" else list(roles)
+def group_specs(cfg: Config, shape: EnvShape) -> list[GroupSpec]:
+    """Groups by role (agents of a role share networks) or one per agent, each sized from the
+    env's shape (a Box agent gets a Gaussian head of ``num_actions[j]`` values)."""
+    n = shape.num_agents
+    keys = [f"agent{j}" for j in range(n)] if cfg.model.sharing == "agent" else list(shape.roles)
     cc = cfg.model.comm_channels
     specs = []
     for key in dict.fromkeys(keys):
-        members = tuple(j for j in range(num_agents) if keys[j] == key)
-        dims = {obs_dims[j] for j in members}
-        acts = {(num_actions[j], continuous[j]) for j in members}
+        members = tuple(j for j in range(n) if keys[j] == key)
+        dims = {shape.obs_dims[j] for j in members}
+        acts = {(shape.num_actions[j], shape.continuous[j]) for j in members}
         if len(dims) != 1 or len(acts) != 1:
             raise ValueError(f"agents of group {key!r} differ in observation or action size")
         obs_dim = dims.pop()
         n_actions, is_box = acts.pop()
         specs.append(GroupSpec(
             name=key, agents=members, obs_dim=obs_dim, num_actions=n_actions, continuous=is_box,
-            critic_dim=state_dim if cfg.model.centralized_critic else obs_dim,
-            rc_dim=rc_dim(cfg.channel, num_agents, cc, graph_roles),
-            message_dim=message_dim(cfg.channel, num_agents, cc),
+            critic_dim=shape.state_dim if cfg.model.centralized_critic else obs_dim,
+            rc_dim=rc_dim(cfg.channel, n, cc, shape.graph_roles),
+            message_dim=message_dim(cfg.channel, n, cc),
         ))
     return specs
 

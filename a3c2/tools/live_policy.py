@@ -9,23 +9,22 @@ import torch
 from a3c2.algo.acting import act_step
 from a3c2.algo.channel import Channel
 from a3c2.algo.channel_draws import draw, silent_draws
+from a3c2.algo.env_shape import EnvShape
 from a3c2.algo.team_networks import Team
 from a3c2.config import Config
 from envs.hearing_graph import hears_array
 
 
 class TeamPolicy:
-    def __init__(self, cfg: Config, team: Team, agents, obs_dims, graph_roles: int = 0,
-                 greedy: bool = True, seed: int = 0, hearing: np.ndarray | None = None, action_boxes=()):
+    def __init__(self, cfg: Config, team: Team, shape: EnvShape, greedy: bool = True, seed: int = 0,
+                 hearing: np.ndarray | None = None):
         self.cfg, self.team, self.greedy = cfg, team, greedy
-        self.action_boxes = tuple(action_boxes)  # a continuous team's Box per agent (envs/box_actions.py)
-        if team.continuous and len(self.action_boxes) != len(agents):
-            raise ValueError("a continuous team acts only with each agent's Box bounds (action_boxes)")
-        self.agents = list(agents)
-        self.obs_dims = tuple(obs_dims)
+        self.action_boxes = shape.action_boxes  # a continuous team's Box per agent (envs/box_actions.py)
+        self.agents = list(shape.agent_names)
+        self.obs_dims = shape.obs_dims
         self._index = {a: j for j, a in enumerate(self.agents)}
         self.cc = cfg.model.comm_channels
-        self.channel = Channel(cfg.channel, len(self.agents), self.cc, graph_roles)
+        self.channel = Channel(cfg.channel, len(self.agents), self.cc, shape.graph_roles)
         self.hearing = hearing  # [J, J] under --hear team (a3c2/algo/credit_teams.py), else None
         self.rng = np.random.default_rng(seed)
         self.gen = torch.Generator().manual_seed(seed)

@@ -5,10 +5,14 @@ preset's own budget, no other flag) and its ``--comm-channels 0`` twin, then ``a
 --json`` of each checkpoint (greedy). The random policy is evaluated over the same number of
 episodes with the same episode-fair counting (every env copy contributes equally).
 
-    python benchmarks/preset_table.py --seeds 1 2 3 --episodes 500 --out runs/presets
+    python benchmarks/preset_table.py --seeds 1 2 3 --episodes 500 --machine epyc-2c --out runs/presets
 
 Prints a markdown table (preset, budget, wall time, return CC>0, CC=0, random, the preset's key
-metric) and writes every number to OUT/results.jsonl.
+metric), writes every number to OUT/results.jsonl, and writes one record per preset,
+OUT/preset-P.json, in the format of docs/results/ (a3c2/tools/results.py): the command, the
+commit, the date, the machine id (``--machine``, an id of docs/results/machines.json) and each
+run's values. Copy a record into docs/results/ (keeping its ``table`` and ``expected`` texts) and
+run ``python -m a3c2.tools.results`` to render the README, RESULTS and presets.toml from it.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ import numpy as np
 
 from a3c2.config import config_from_preset, preset_names
 from a3c2.tools.policy_bounds import measure
+from a3c2.tools.results import provenance
 
 A3C2 = [sys.executable, "-m", "a3c2"]
 # The metric each environment is judged by beside the return (None: the return alone).
@@ -71,12 +76,35 @@ def row(preset: str, results: list[dict], rand: dict) -> str:
 
     def mean(kind: str, key: str) -> str:
         vals = [r[kind][key] for r in results]
-        return f"{np.mean(vals):.2f}" + (f" ± {np.std(vals):.2f}" if len(vals) > 1 else "")
+        return f"{np.mean(vals):.2f}" + (f" ± {np.std(vals, ddof=1):.2f}" if len(vals) > 1 else "")
 
     wall = np.median([r["wall_cc"] for r in results] + [r["wall_cc0"] for r in results])
     return (f"| {preset} | {cfg.train.max_steps:,} | {wall:.0f} s | {mean('cc', 'return_mean')} "
             f"| {mean('cc0', 'return_mean')} | {rand['return_mean']:.2f} "
             f"| {metric[4:]}: {mean('cc', metric)} / {mean('cc0', metric)} / {rand[metric]:.2f} |")
+
+
+def record(preset: str, results: list[dict], episodes: int, machine: str, extra: list[str]) -> dict:
+    """The preset's record (docs/results/ format): one group per kind, one dict per run."""
+    cfg = config_from_preset(preset)
+    metric = key_metric(preset)
+    where = provenance(machine)
+    flags = " ".join(extra)
+    groups = {}
+    for kind, label, cc in (("channel", "preset", ""), ("silent", "CC = 0", " --comm-channels 0")):
+        key = "cc" if kind == "channel" else "cc0"
+        groups[kind] = {
+            "label": label, **where, "episodes": episodes,
+            "command": f"a3c2 train --preset {preset} --seed S{cc}{' ' + flags if flags else ''} --out DIR "
+                       f"&& a3c2 eval DIR --episodes {episodes} --seed 99 --json",
+            "runs": [{"seed": r["seed"], "return": r[key]["return_mean"],
+                      **({metric: r[key][metric]} if metric and metric in r[key] else {}),
+                      "wall_alone_s": r[f"wall_{key}"]} for r in results]}
+    return {"preset": preset, "env_steps": cfg.train.max_steps,
+            "columns": [{"key": "return", "label": "greedy return"},
+                        *([{"key": metric, "label": metric[4:]}] if metric else []),
+                        {"key": "wall_alone_s", "label": "wall (s)", "digits": 0}],
+            "groups": groups}
 
 
 def main():
@@ -85,6 +113,7 @@ def main():
     ap.add_argument("--seeds", type=int, nargs="+", default=[1])
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--out", type=Path, default=Path("runs/presets"))
+    ap.add_argument("--machine", required=True, help="this machine's id in docs/results/machines.json")
     ap.add_argument("--extra", nargs=argparse.REMAINDER, default=[],
                     help="flags added to every train command (e.g. --max-steps 100000 for a smoke run)")
     args = ap.parse_args()
@@ -103,6 +132,8 @@ def main():
             with open(args.out / "results.jsonl", "a") as f:
                 f.write(json.dumps(result) + "\n")
         rand = random_policy(preset, args.episodes)
+        with open(args.out / f"preset-{preset}.json", "w") as f:
+            json.dump(record(preset, results, args.episodes, args.machine, args.extra), f, indent=1)
         lines.append(row(preset, results, rand))
         print(lines[-1], flush=True)
     print("\n".join(lines))

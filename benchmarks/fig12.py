@@ -279,7 +279,7 @@ def figure(env: str, rows: list[dict], bound: dict, out: Path) -> str | None:
     png = out / f"fig12-{env}.png"
     try:
         plot(runs, [row["label"] for row in rows], png, "env_steps", "return_mean", lines,
-             f"Fig. 12: baselines and A3C2 ({env})")
+             f"Fig. 12, preset {env}: the baselines beside A3C2")
     except RunFailed as e:
         say(f"no figure {png.name}: {e}")
         return None

@@ -498,7 +498,7 @@ def plot_fig11(populations: list[dict], out: Path) -> None:
 
     fig, axes = plt.subplots(1, len(populations), figsize=(5.5 * len(populations), 4), dpi=120, squeeze=False)
     for ax, pop in zip(axes[0], populations):
-        x = np.array([p["env_steps"] for p in pop["probes"]], float)
+        x = np.array([p["env_steps"] for p in pop["probes"]], float) / 1e6
         for group, label in (("turn", "turns (obs[0] = +1)"), ("straight", "straight (obs[0] = -1)")):
             mean = np.array([p[group]["mean"] for p in pop["probes"]], float)
             std = np.array([p[group]["std"] for p in pop["probes"]], float)
@@ -507,8 +507,8 @@ def plot_fig11(populations: list[dict], out: Path) -> None:
         ax.set_ylim(-1.05, 1.05)
         ax.axhline(0, color="grey", linewidth=0.6)
         ax.set_title(f"population {pop['seed']} (seed {pop['seed']})")
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("message (CC=1) on an approach cell")
+        ax.set_xlabel("env steps (millions)")
+        ax.set_ylabel("message (CC=1) on an approach cell, greedy probe")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle("Fig. 11: the Traffic car's message by turn intent over training")

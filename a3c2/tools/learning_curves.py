@@ -11,7 +11,29 @@ import numpy as np
 
 from a3c2.config import Config, ConfigError, dotted_fields
 
-X_AXES = {"env_steps": "environment steps", "episodes": "episodes", "time": "wall time (s)"}
+X_AXES = {"env_steps": "env steps (millions)", "episodes": "episodes (thousands)", "time": "wall time (s)"}
+X_SCALE = {"env_steps": 1e6, "episodes": 1e3, "time": 1.0}  # the x axis in the unit its label names
+# The y axis in words: every curve is read from the training episodes, whose actions are sampled.
+METRIC_WORDS = {
+    "return_mean": "training return", "env/min_dist_sum": "distance sum to the landmarks, per step",
+    "env/final_min_dist_sum": "distance sum to the landmarks, last step", "env/collisions": "touching pairs an episode",
+    "env/crashes": "crashes an episode", "env/touches": "prey touches an episode", "env/final_dist": "final distance",
+    "env/found": "share of episodes the cell is found", "env/covered": "beacons covered at the end",
+    "env/prey_captured": "prey caught an episode",
+}
+
+
+def metric_label(metric: str) -> str:
+    """A metric's axis label in words, saying that the training episodes sample their actions."""
+    return METRIC_WORDS.get(metric, metric.removeprefix("env/").replace("_", " ")) + ", sampled actions"
+
+
+def default_title(groups: list[Group]) -> str:
+    """The preset the first run trained (and its environment), else the environment."""
+    config = groups[0].runs[0].config
+    env = config.get("env", {}).get("name", "")
+    preset = config.get("preset")
+    return f"preset {preset}" + (f" ({env})" if env and env != preset else "") if preset else env
 SHORT_NAMES = {"model.comm_channels": "CC"}  # in a label; any other field is the last part of its name
 
 
@@ -121,6 +143,7 @@ def draw_groups(groups: list[Group], x: str, metric: str, title: str | None = No
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
     for group in groups:
         grid, mean, std = group.curve(x, metric)
+        grid = grid / X_SCALE[x]
         (line,) = ax.plot(grid, mean, label=group.label, linewidth=1.6)
         if len(group.runs) > 1:
             ax.fill_between(grid, mean - std, mean + std, color=line.get_color(), alpha=0.2, linewidth=0)
@@ -133,8 +156,9 @@ def draw_groups(groups: list[Group], x: str, metric: str, title: str | None = No
     if ylim is not None:
         ax.set_ylim(*ylim)
     ax.set_xlabel(X_AXES[x])
-    ax.set_ylabel(metric.replace("env/", "") + (" (mean over episodes)" if metric == "return_mean" else ""))
-    ax.set_title(title or groups[0].runs[0].config.get("env", {}).get("name", ""))
+    ax.set_ylabel(metric_label(metric))
+    ax.ticklabel_format(axis="both", style="plain", useOffset=False)  # no "1e7" above an axis
+    ax.set_title(title or default_title(groups))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -210,6 +210,14 @@ class TrainConfig:
     """worker processes send each push while the next rollout runs (hides the round trip, one
     more version of staleness); the in-process trainer never does: there the server core would
     compete with the rollout for the interpreter lock"""
+    accumulate: int = 1
+    """rollouts a worker runs on the same parameters before it pushes once, the sum of their
+    gradients (each clipped as its own push would be); 1: a push per rollout. Fewer requests for
+    the server, a K-times larger batch per update (docs/SCALING.md, "Fewer requests")"""
+    coalesce: int = 1
+    """the server's update thread applies up to this many pushes that are already queued as one
+    Adam step on the sum of their gradients, one reply each (docs/SCALING.md, "Fewer requests");
+    1: one step per push. The in-process trainer has no queue and takes no notice"""
 
 
 def check_budget(t: TrainConfig) -> None:
@@ -262,7 +270,7 @@ class Config:
             raise ConfigError(f"gamma must be in [0, 1], got {t.gamma}")
         if not 0.0 <= t.gae_lambda <= 1.0:
             raise ConfigError(f"gae_lambda must be in [0, 1], got {t.gae_lambda}")
-        for name in ("lr", "t_max", "workers", "envs_per_worker"):
+        for name in ("lr", "t_max", "workers", "envs_per_worker", "accumulate", "coalesce"):
             if getattr(t, name) <= 0:
                 raise ConfigError(f"{name} must be > 0, got {getattr(t, name)}")
         check_budget(t)

@@ -16,6 +16,7 @@ import torch
 
 from a3c2.algo.build_team import build_team
 from a3c2.algo.env_shape import EnvShape
+from a3c2.algo.gradients import summed_gradients
 from a3c2.algo.optimizer import team_optimizer, update_learning_rate
 from a3c2.config import Config
 from a3c2.run import directory as run_dir
@@ -54,18 +55,39 @@ class ParameterServerCore:
 
     def push(self, push: GradientPush) -> PushReply:
         """Apply ``push`` or refuse it whole; the reply says how stale it was when applied."""
+        return self.push_batch([push])[0]
+
+    def push_batch(self, pushes: list[GradientPush]) -> list[PushReply]:
+        """One reply per push, in order. Each push is checked on its own, as ``push`` checks it
+        (an earlier push of the batch counts for the numbering); those that pass are applied as
+        one Adam step on the sum of their gradients, making one new version. A batch of one is
+        exactly ``push``: its gradient goes to Adam as it came (docs/SCALING.md, "Fewer requests")."""
         with self._lock:
-            try:
-                staleness = self._validate(push)
-            except WireError as error:
-                self.rejected[error.code] += 1
-                return PushReply(False, self.version, snapshot=self._wanted_snapshot(push),
-                                 error=error.code, detail=error.message)
-            self._apply(push.grads)
-            self.last_push[push.sender] = push.push_id
-            self.staleness_sum += staleness
-            self.staleness_max = max(self.staleness_max, staleness)
-            return PushReply(True, self.version, staleness, self._wanted_snapshot(push))
+            numbered = dict(self.last_push)
+            verdicts = [self._admit(push, numbered) for push in pushes]
+            taken = [(push, v) for push, v in zip(pushes, verdicts) if not isinstance(v, WireError)]
+            if taken:
+                self._apply(summed_gradients([push.grads for push, _ in taken]), len(taken))
+                self.last_push = numbered
+                self.staleness_sum += sum(staleness for _, staleness in taken)
+                self.staleness_max = max(self.staleness_max, *(staleness for _, staleness in taken))
+            return [self._reply(push, verdict) for push, verdict in zip(pushes, verdicts)]
+
+    def _admit(self, push: GradientPush, numbered: dict[str, int]) -> int | WireError:
+        """The push's staleness, its number entered in ``numbered``; or its refusal, counted."""
+        try:
+            staleness = self._validate(push, numbered)
+        except WireError as error:
+            self.rejected[error.code] += 1
+            return error
+        numbered[push.sender] = push.push_id
+        return staleness
+
+    def _reply(self, push: GradientPush, verdict: int | WireError) -> PushReply:
+        if isinstance(verdict, WireError):
+            return PushReply(False, self.version, snapshot=self._wanted_snapshot(push),
+                             error=verdict.code, detail=verdict.message)
+        return PushReply(True, self.version, verdict, self._wanted_snapshot(push))
 
     def _wanted_snapshot(self, push: GradientPush) -> Snapshot | None:
         return self._snapshot_locked() if push.want_params else None
@@ -75,9 +97,10 @@ class ParameterServerCore:
         with self._lock:
             update_learning_rate(self.optimizer, self.cfg.train, env_steps)
 
-    def _validate(self, push: GradientPush) -> int:
-        """The push's staleness (this version minus its base version), or a WireError."""
-        if push.push_id <= self.last_push.get(push.sender, 0):
+    def _validate(self, push: GradientPush, numbered: dict[str, int]) -> int:
+        """The push's staleness (this version minus its base version), or a WireError; ``numbered``
+        is the last push id applied per sender, this batch's earlier pushes included."""
+        if push.push_id <= numbered.get(push.sender, 0):
             raise WireError("duplicate", f"push {push.push_id} of {push.sender} was already applied")
         if push.base_version > self.version or push.base_version < 0:
             raise WireError("bad_version", f"base version {push.base_version} is not one this server issued")
@@ -88,13 +111,14 @@ class ParameterServerCore:
         check_tensors(push.grads, self.expected)
         return staleness
 
-    def _apply(self, grads: Arrays) -> None:
+    def _apply(self, grads: Arrays, pushes: int) -> None:
+        """One Adam step on ``grads`` (the sum of ``pushes`` pushes): one version more, every push counted."""
         for g, named in self._params.items():
             for n, p in named.items():
                 p.grad = torch.from_numpy(np.ascontiguousarray(grads[g][n], dtype=np.float32))
         self.optimizer.step()
         self.version += 1
-        self.updates_applied += 1
+        self.updates_applied += pushes
 
     def count_rejected(self, code: str) -> None:
         """Count a request refused before it became a push (a payload that did not decode)."""

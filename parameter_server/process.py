@@ -20,8 +20,10 @@ from a3c2.wire.codec import WireError
 from a3c2.wire.keys import RunKeys
 from a3c2.wire.protocol import training as protocol
 from a3c2.wire.protocol.control import encode_stop
+from a3c2.wire.service import GradientPush
 from parameter_server.checkpointing import write_checkpoint
 from parameter_server.core import ParameterServerCore
+from parameter_server.request_batches import RequestBatches
 
 WATCH_PERIOD_S = 0.05
 UPDATER_JOIN_TIMEOUT_S = 10.0  # the bound on draining the queue at shutdown
@@ -136,44 +138,56 @@ class ParameterServerProcess:
 
     # --- the update thread ------------------------------------------------------------------
     def _serve_requests(self) -> None:
-        while (item := self.requests.get()) is not None:
-            kind, query = item
-            with query:
+        batches = RequestBatches(self.requests, self.core.cfg.train.coalesce)
+        while (batch := batches.next()) is not None:
+            kind, queries = batch
+            with contextlib.ExitStack() as answered:  # each query's final reply goes out on exit
+                for query in queries:
+                    answered.enter_context(query)
                 try:
-                    self._answer(kind, query)
+                    self._answer(kind, queries)
                 except Exception as error:  # a bug must not stop the server: the caller gets a code
-                    self.core.count_rejected("internal")
                     self.say(f"internal error answering {kind}: {type(error).__name__}: {error}")
-                    with contextlib.suppress(zenoh.ZError):  # the query was already answered or the caller is gone
-                        query.reply_err(protocol.error_reply(self.keys.run, "internal", str(error), self.core.version))
+                    for query in queries:
+                        self.core.count_rejected("internal")
+                        with contextlib.suppress(zenoh.ZError):  # already answered, or the caller is gone
+                            query.reply_err(protocol.error_reply(self.keys.run, "internal", str(error),
+                                                                 self.core.version))
 
-    def _answer(self, kind: str, query: zenoh.Query) -> None:
+    def _answer(self, kind: str, queries: list[zenoh.Query]) -> None:
         if kind == "update":
-            self._answer_update(query)
-        elif kind == "params":
+            self._answer_updates(queries)
+            return
+        (query,) = queries  # only updates come in batches
+        if kind == "params":
             query.reply(self.keys.ps_params, protocol.params_reply(
                 self.keys.run, self.core.snapshot(), self.config_dict, self.stopping.is_set()))
         else:
             query.reply(self.keys.ps_status, protocol.status_reply(self.keys.run, self.status()))
 
-    def _answer_update(self, query: zenoh.Query) -> None:
+    def _answer_updates(self, queries: list[zenoh.Query]) -> None:
+        """Decode every push, apply those that decode as one batch (``ParameterServerCore.push_batch``),
+        answer each; a push that does not decode is refused alone, before the others are applied."""
         run = self.keys.run
-        data = query.payload.to_bytes() if query.payload is not None else b""
-        try:
-            push = protocol.decode_push(data, run, self.limit_bytes, self.layouts)
-        except WireError as error:
-            self.core.count_rejected(error.code)
-            query.reply_err(protocol.error_reply(run, error.code, error.message, self.core.version))
-            return
+        taken: list[tuple[zenoh.Query, GradientPush]] = []
+        for query in queries:
+            data = query.payload.to_bytes() if query.payload is not None else b""
+            try:
+                taken.append((query, protocol.decode_push(data, run, self.limit_bytes, self.layouts)))
+            except WireError as error:
+                self.core.count_rejected(error.code)
+                query.reply_err(protocol.error_reply(run, error.code, error.message, self.core.version))
         if self.stopping.is_set():
-            query.reply_err(protocol.error_reply(run, "stopping", "the run is over", self.core.version))
+            for query, _ in taken:
+                query.reply_err(protocol.error_reply(run, "stopping", "the run is over", self.core.version))
             return
-        reply = self.core.push(push)
-        if not reply.accepted:  # counted by the core
-            query.reply_err(protocol.error_reply(run, reply.error, reply.detail, reply.version))
-            return
-        self.applied_by[push.worker] += 1
-        query.reply(self.keys.ps_update, protocol.push_reply(run, reply))
+        replies = self.core.push_batch([push for _, push in taken]) if taken else []
+        for (query, push), reply in zip(taken, replies):
+            if not reply.accepted:  # counted by the core
+                query.reply_err(protocol.error_reply(run, reply.error, reply.detail, reply.version))
+                continue
+            self.applied_by[push.worker] += 1
+            query.reply(self.keys.ps_update, protocol.push_reply(run, reply))
 
     # --- events on the main thread ----------------------------------------------------------
     def _drain_events(self) -> None:

@@ -26,13 +26,13 @@ TIERS = {
         test_baselines_team_arrays test_benchmarks_import test_channel test_checkpoint test_comm_gradient
         test_dependencies test_deploy_agent_node test_deploy_inbox test_doc_links test_env_contract
         test_env_mpe test_env_traffic test_fast_paths test_fig12 test_layering test_lint test_mpe2_contract
-        test_own_env_pettingzoo test_reference_anchor test_returns test_rollout test_run_dir
+        test_own_env_pettingzoo test_reference_anchor test_returns test_rollout test_run_dir test_server_coalesce
         test_sample_efficiency test_seeding test_server_core test_team test_wire""",
     "integration": """
         test_acting test_baselines_batched_env test_baselines_smoke test_bounds test_cli_options
         test_continuous_actions test_deploy_serial test_env_check test_env_grid test_mpe_native
         test_reproduce test_scripted_teams test_serial_trainer test_server_config test_teams test_transport
-        test_worker_connect test_worker_reports test_worker_threads""",
+        test_worker_accumulate test_worker_connect test_worker_reports test_worker_threads""",
     "system": """
         test_cli_config_file test_cli_train test_deploy_cli test_deploy_launch test_deploy_processes
         test_distributed_checkpoint test_distributed_faults test_distributed_network

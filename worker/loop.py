@@ -18,7 +18,7 @@ import envs
 from a3c2.algo.build_team import build_channel, build_team
 from a3c2.algo.env_shape import EnvShape
 from a3c2.algo.episode_stats import EpisodeStats
-from a3c2.algo.gradients import rollout_gradients
+from a3c2.algo.gradients import rollout_gradients, summed_gradients
 from a3c2.algo.rollout import RolloutCollector
 from a3c2.config import Config
 from a3c2.wire.service import GradientPush, ParameterService, PushReply, Shapes, WorkerReport
@@ -62,9 +62,9 @@ class WorkerLoop:
         return self.team.shapes()
 
     def run_once(self) -> bool:
-        """One rollout, one push; False once the server says the run is over."""
-        ro = self.collector.collect(self.cfg.train.t_max)
-        grads, losses = rollout_gradients(self.team, self.channel, ro, self.cfg.train)
+        """``accumulate`` rollouts on the current parameters, one push of their summed gradients
+        (one rollout, its gradient as it is, by default); False once the server says the run is over."""
+        grads = summed_gradients([self._rollout_gradients() for _ in range(self.cfg.train.accumulate)])
         self.push_id += 1
         push = GradientPush(self.worker_id, self.incarnation, self.push_id, self.version, grads)
         if self._pusher is None:
@@ -75,12 +75,18 @@ class WorkerLoop:
             # reply: one version more staleness, no waiting on the network.
             stop = self._take(self._pending.result()) if self._pending is not None else False
             self._pending = self._pusher.submit(self.service.push, push)
-        self._unreported.append(WorkerReport(
-            self.worker_id, ro.env_steps, ro.agent_steps, EpisodeStats.of(ro.episodes), losses,
-            ro.messages_attempted, ro.messages_lost))
         if stop or time.monotonic() - self._reported_at >= REPORT_PERIOD_S:
             self.flush_report()
         return not stop
+
+    def _rollout_gradients(self):
+        """One rollout's clipped gradient; its statistics wait for the next report."""
+        ro = self.collector.collect(self.cfg.train.t_max)
+        grads, losses = rollout_gradients(self.team, self.channel, ro, self.cfg.train)
+        self._unreported.append(WorkerReport(
+            self.worker_id, ro.env_steps, ro.agent_steps, EpisodeStats.of(ro.episodes), losses,
+            ro.messages_attempted, ro.messages_lost))
+        return grads
 
     def flush_report(self) -> None:
         """Send the statistics of the rollouts not reported yet, as one report."""

@@ -2,7 +2,8 @@
 over ``ZenohParameterService``.
 
 The worker needs no preset of its own: the run's config comes with the parameters from
-``ps/params``; only B (``--envs-per-worker``) and the seed are the worker's to choose. It stops,
+``ps/params``; only B (``--envs-per-worker``), the rollouts per push (``--accumulate``) and the seed
+are the worker's to choose. It stops,
 exiting 0, on a ``ctl/stop`` publication of its run, on a ``stopping`` reply, or on SIGTERM /
 SIGINT (then without waiting for the server).
 """
@@ -53,7 +54,8 @@ def open_worker_session(connect: list[str], config_file: str | None, stop: threa
 
 
 def run_worker(session: zenoh.Session, run: str, worker_id: str, stop: threading.Event,
-               envs_per_worker: int | None = None, seed: int | None = None, quiet_until: float = 0.0) -> str:
+               envs_per_worker: int | None = None, seed: int | None = None, quiet_until: float = 0.0,
+               accumulate: int | None = None) -> str:
     """Train until told to stop; returns why it stopped."""
     keys = RunKeys(run)
     say = say_on_stderr(worker_id)
@@ -62,7 +64,7 @@ def run_worker(session: zenoh.Session, run: str, worker_id: str, stop: threading
     service = ZenohParameterService(session, run, worker_id, stop, say, quiet_until)
 
     def configure(config: dict) -> tuple[Config, int]:
-        cfg = worker_config(config, envs_per_worker)
+        cfg = worker_config(config, envs_per_worker, accumulate)
         return cfg, stream_seed(cfg.train.seed, id_stream(worker_id)) if seed is None else seed
 
     loop = None
@@ -81,11 +83,14 @@ def run_worker(session: zenoh.Session, run: str, worker_id: str, stop: threading
         token.undeclare()
 
 
-def worker_config(config: dict, envs_per_worker: int | None) -> Config:
-    """The run's config as the server sent it; one this build cannot run is a ConfigError."""
+def worker_config(config: dict, envs_per_worker: int | None, accumulate: int | None = None) -> Config:
+    """The run's config as the server sent it, with this worker's B and accumulation where given;
+    one this build cannot run is a ConfigError."""
     cfg = Config.from_dict(config)
     if envs_per_worker is not None:
         cfg.train.envs_per_worker = envs_per_worker
+    if accumulate is not None:
+        cfg.train.accumulate = accumulate
     try:
         return cfg.check()
     except (TypeError, ValueError) as error:  # a field of the wrong type (ConfigError is a ValueError)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from a3c2.algo.channel import Channel
@@ -37,3 +38,19 @@ def rollout_gradients(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfi
     reaches a parameter), and statistics."""
     stats = backward_clipped(team, channel, ro, cfg)
     return team.grad_arrays(), stats
+
+
+def summed_gradients(pushes: list[dict]) -> dict:
+    """The sum of several gradients {group: {name: array}} of one team, added in list order in
+    float32. One gradient is returned as it is (no copy, no arithmetic), so a sum of one is that
+    gradient bit for bit. A worker's accumulated push and a server's coalesced step both add here,
+    so k rollouts summed by a worker and k pushes summed by a server add the same way."""
+    first, *rest = pushes
+    if not rest:
+        return first
+    total = {g: {n: np.array(a, np.float32) for n, a in t.items()} for g, t in first.items()}
+    for grads in rest:
+        for g, t in total.items():
+            for n, a in t.items():
+                a += grads[g][n]
+    return total

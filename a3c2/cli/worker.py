@@ -32,10 +32,12 @@ def default_worker_id() -> str:
 @click.option("--id", "worker_id", default=None, help="worker id, unique in the run (default: <host>-<pid>)")
 @click.option("--envs-per-worker", type=click.IntRange(min=1), default=None,
               help="B, vectorized env copies (default: the run's)")
+@click.option("--accumulate", type=click.IntRange(min=1), default=None, metavar="K",
+              help="sum K rollouts' gradients, computed on the same parameters, into one push (default: the run's)")
 @click.option("--seed", type=int, default=None, help="seed (default: the run's seed + a number from the id)")
 @click.option("--quiet-start", type=click.FloatRange(min=0), default=0.0, metavar="SECONDS",
               help="say nothing of a server that does not answer in the first SECONDS (one starting beside it)")
-def worker(run, connect, zenoh_config, worker_id, envs_per_worker, seed, quiet_start):
+def worker(run, connect, zenoh_config, worker_id, envs_per_worker, accumulate, seed, quiet_start):
     """Act in B environments, push gradients to the run's server, receive its parameters."""
     run = checked_run_name(run)
     with user_errors(ValueError):
@@ -51,7 +53,7 @@ def worker(run, connect, zenoh_config, worker_id, envs_per_worker, seed, quiet_s
         return
     with session:
         try:
-            reason = run_worker(session, run, worker_id, stop, envs_per_worker, seed, quiet_until)
+            reason = run_worker(session, run, worker_id, stop, envs_per_worker, seed, quiet_until, accumulate)
         except (ConfigError, UnknownEnvError) as e:
             raise UserError(f"the server's config does not fit this worker: {e}") from None
     say(f"stopped ({reason})")

@@ -18,19 +18,26 @@ namespaces with ``tests/netns_hosts.py`` (a bridge, 10.213.0.0/24): the server o
 synthetic worker processes spread round-robin over N worker hosts, real TCP between them. The
 namespaces and every process started here are removed at the end, pass or fail.
 
-One server serves the whole sweep (a fresh run; each worker count uses fresh worker ids), so
-importing torch is paid once. Synthetic workers are threads: ``--threads-per-process`` (default
-8) per process, each thread with its own ``ZenohParameterService`` on the process's one Zenoh
-session. 32 Python processes on 2 cores would spend more CPU on their own sessions and
-interpreters than the server spends on updates; threads share one session and wait on replies
-with the GIL released. With more workers than cores the numbers measure the machine as much as
-the server (docs/SCALING.md).
+``--coalesce 1 8`` starts one server per value (each its own run and port) and measures them one
+after the other at every worker count, so the setups of a row share the machine's load alike and
+their ratio is what to read; ``--accumulate 1 4`` makes every synthetic push the sum of that many
+rollouts' gradients (the rollouts are not run: a push costs the server the same whatever K, and
+carries K rollouts). Pushes applied/s (the server's ``updates_applied``) are worker gradients;
+Adam steps/s (its ``version``) are fewer where pushes were coalesced. The servers serve the whole
+sweep (fresh runs; each worker count and K uses fresh worker ids), so importing torch is paid once.
+
+Synthetic workers are threads: ``--threads-per-process`` (default 8) per process, each thread
+with its own ``ZenohParameterService`` on the process's one Zenoh session. 32 Python processes
+on 2 cores would spend more CPU on their own sessions and interpreters than the server spends on
+updates; threads share one session and wait on replies with the GIL released. With more workers
+than cores the numbers measure the machine as much as the server (docs/SCALING.md).
 
 ``--cost`` instead times, in-process and without Zenoh, each step of one push as the server and
 a worker do it (``a3c2/wire/protocol/training.py``, ``ParameterServerCore``).
 
     python -m benchmarks.ps_throughput                               # loopback, 1..32 workers
     python -m benchmarks.ps_throughput --hosts 2 --out hosts2.json   # namespaces, 2 worker hosts
+    python -m benchmarks.ps_throughput --coalesce 1 8 --accumulate 1 4   # before/after, one run
     python -m benchmarks.ps_throughput --cost
 
 It is a benchmark, not a test.
@@ -88,9 +95,12 @@ def team_shapes(config: dict) -> dict:
     return build_team(cfg, EnvShape.probe(cfg)).shapes()
 
 
-def synthetic_host(run: str, endpoint: str, ids: list[str]) -> None:
-    """One thread per id, each pushing the same gradients again and again until SIGTERM; then one
-    JSON line: per id, [monotonic end time, round trip s, staleness] of every applied push."""
+def synthetic_host(run: str, endpoint: str, accumulate: int, ids: list[str]) -> None:
+    """One thread per id, each pushing again and again until SIGTERM, every push the sum of
+    ``accumulate`` rollouts' gradients (``summed_gradients``, as a worker with ``--accumulate``
+    adds them; the rollouts themselves are not run); then one JSON line: per id, [monotonic end
+    time, round trip s, staleness] of every applied push."""
+    from a3c2.algo.gradients import summed_gradients
     from worker.zenoh_service import ZenohParameterService
 
     stop = threading.Event()
@@ -103,12 +113,13 @@ def synthetic_host(run: str, endpoint: str, ids: list[str]) -> None:
                 snapshot = service.connect(team_shapes).snapshot
             except Exception:  # StopRequested: stopped before the server answered
                 return
-            grads = gradients_like(snapshot.params)
+            rollouts = [gradients_like(snapshot.params, seed) for seed in range(accumulate)]
             version, push_id, out = snapshot.version, 0, samples[worker_id]
             incarnation = secrets.token_hex(8)
             while not stop.is_set():
                 push_id += 1
                 started = time.monotonic()
+                grads = summed_gradients(rollouts)
                 reply = service.push(GradientPush(worker_id, incarnation, push_id, version, grads))
                 ended = time.monotonic()
                 if reply.accepted:
@@ -190,13 +201,11 @@ class Bench:
     """Where the processes run: loopback, or a server host and N worker hosts (namespaces)."""
 
     def __init__(self, hosts: int, directory: Path):
-        from tests.distributed_fixtures import Processes
+        from tests.cli_process import Processes
 
         self.hosts, self.net = hosts, None
         if hosts == 0:
             self.procs = Processes(directory)
-            self.endpoint = transport.loopback_endpoint(transport.free_tcp_port())
-            self.listen = self.endpoint
         else:
             from tests.netns_hosts import Network, why_unavailable
 
@@ -211,7 +220,13 @@ class Bench:
             except BaseException:
                 self.close(quiet=True)
                 raise
-            self.endpoint, self.listen = self.server_host.endpoint("tcp", PORT), f"tcp/0.0.0.0:{PORT}"
+
+    def server_endpoint(self, index: int) -> tuple[str, str]:
+        """(where workers connect, where it listens) for the ``index``-th server of the run."""
+        if self.net is None:
+            endpoint = transport.loopback_endpoint(transport.free_tcp_port())
+            return endpoint, endpoint
+        return self.server_host.endpoint("tcp", PORT + index), f"tcp/0.0.0.0:{PORT + index}"
 
     def start(self, name: str, host_index: int | None, argv: list[str]):
         """A process: on the server's host (None) or on worker host ``host_index``."""
@@ -245,13 +260,35 @@ def wait_until(predicate, timeout: float, what: str, period: float = 0.1):
     return value
 
 
-def measure(bench: Bench, server, watch, run: str, workers: int, seconds: float, per_process: int) -> dict:
-    ids = [f"n{workers}-{i}" for i in range(workers)]
+class Served:
+    """One server of the sweep (its own run, port and status watch), at one ``--coalesce``."""
+
+    def __init__(self, bench: Bench, index: int, preset: str, coalesce: int):
+        self.coalesce, self.run = coalesce, f"bench-tp-{uuid.uuid4().hex[:8]}"
+        self.endpoint, listen = bench.server_endpoint(index)
+        self.proc = bench.start(f"server-c{coalesce}", None, [
+            sys.executable, "-m", "a3c2", "server", "--preset", preset, "--run", self.run, "--listen", listen,
+            "--max-steps", str(10**12), "--coalesce", str(coalesce), "--no-progress"])
+        self.watch = None
+
+    def wait_serving(self, bench: Bench) -> None:
+        proc = self.proc
+        wait_until(lambda: "serving" in proc.stdout() or not proc.alive(), START_TIMEOUT_S, "the server")
+        if not proc.alive():
+            raise RuntimeError(f"the server exited: {proc.stderr()[-2000:]}")
+        self.watch = bench.start(f"status-watch-c{self.coalesce}", None, [
+            sys.executable, "-m", "tests.netns_status_watch", "--run", self.run, "--connect", self.endpoint,
+            "--period", str(STATUS_PERIOD_S)])
+
+
+def measure(bench: Bench, served: Served, workers: int, accumulate: int, seconds: float, per_process: int) -> dict:
+    server, watch = served.proc, served.watch
+    ids = [f"n{workers}k{accumulate}-{i}" for i in range(workers)]
     count = max(math.ceil(workers / per_process), min(workers, max(bench.hosts, 1)))
     groups = [ids[j::count] for j in range(count)]  # worker i in process i % count
-    pushers = [bench.start(f"pushers-{workers}-{j}", j, [sys.executable, __file__, "--synthetic-host", run,
-                                                         bench.endpoint, *group])
-               for j, group in enumerate(groups)]
+    pushers = [bench.start(f"pushers-c{served.coalesce}-k{accumulate}-{workers}-{j}", j, [
+        sys.executable, __file__, "--synthetic-host", served.run, served.endpoint, str(accumulate), *group])
+        for j, group in enumerate(groups)]
     try:
         def all_pushing():
             assert server.alive(), server.stderr()[-2000:]
@@ -274,41 +311,47 @@ def measure(bench: Bench, server, watch, run: str, workers: int, seconds: float,
     series = statuses(watch)
     (ta, first), (tb, last) = [s for s in series if s[0] >= t0][0], [s for s in series if s[0] <= t1][-1]
     applied = last["updates_applied"] - first["updates_applied"]
+    steps = last["version"] - first["version"]
     samples = [s for p in pushers for rows in json.loads(p.stdout().splitlines()[-1]).values() for s in rows
                if t0 <= s[0] <= t1]
     rtt = np.asarray([s[1] for s in samples]) * 1e3
     stale = [s[2] for s in samples]
+    cpu = cpu_between(cpu0, cpu1)
+    pushes_per_s = applied / (tb - ta)
     return {
-        "workers": workers, "processes": count,
-        "updates_per_s": applied / (tb - ta),
+        "coalesce": served.coalesce, "accumulate": accumulate, "workers": workers, "processes": count,
+        # a push is one worker gradient: ``updates_applied`` counts pushes, the version counts Adam steps
+        "updates_per_s": pushes_per_s,
+        "rollout_gradients_per_s": accumulate * pushes_per_s,
+        "steps_per_s": steps / (tb - ta),
+        "pushes_per_step": applied / max(steps, 1),
+        "server_cpu_ms_per_push": 1e3 * cpu["server_cpu_cores"] / max(pushes_per_s, 1e-9),
         "pushes_per_s_workers": len(samples) / (t1 - t0),
         "rtt_median_ms": float(np.median(rtt)), "rtt_p99_ms": float(np.percentile(rtt, 99)),
         "staleness_mean": (last["staleness_mean"] * last["updates_applied"]
                            - first["staleness_mean"] * first["updates_applied"]) / max(applied, 1),
         "staleness_max": max(stale, default=0), "staleness_max_run": last["staleness_max"],
         "refused": sum(last["updates_rejected"].values()),
-        **cpu_between(cpu0, cpu1), "load_1min": load,
+        **cpu, "load_1min": load,
     }
 
 
 def sweep(args) -> list[dict]:
+    """Every worker count, and at each the setups (``--coalesce`` x ``--accumulate``) one after
+    the other, so that what else the machine runs weighs on the setups of a row alike."""
     with tempfile.TemporaryDirectory(prefix="ps-throughput-") as directory:
         bench = Bench(args.hosts, Path(directory))
         ok = False
         try:
-            run = f"bench-tp-{uuid.uuid4().hex[:8]}"
-            server = bench.start("server", None, [sys.executable, "-m", "a3c2", "server", "--preset", args.preset,
-                                                  "--run", run, "--listen", bench.listen, "--max-steps", str(10**12),
-                                                  "--no-progress"])
-            wait_until(lambda: "serving" in server.stdout() or not server.alive(), START_TIMEOUT_S, "the server")
-            if not server.alive():
-                raise RuntimeError(f"the server exited: {server.stderr()[-2000:]}")
-            watch = bench.start("status-watch", None, [sys.executable, "-m", "tests.netns_status_watch", "--run", run,
-                                                       "--connect", bench.endpoint, "--period", str(STATUS_PERIOD_S)])
+            servers = [Served(bench, i, args.preset, c) for i, c in enumerate(args.coalesce)]
+            for served in servers:
+                served.wait_serving(bench)
             rows = []
             for w in args.workers:
-                rows.append(measure(bench, server, watch, run, w, args.seconds, args.threads_per_process))
-                print(json.dumps(rows[-1]), flush=True)
+                for served in servers:
+                    for k in args.accumulate:
+                        rows.append(measure(bench, served, w, k, args.seconds, args.threads_per_process))
+                        print(json.dumps(rows[-1]), flush=True)
             ok = True
             return rows
         finally:
@@ -316,13 +359,17 @@ def sweep(args) -> list[dict]:
 
 
 def table(rows: list[dict], where: str) -> str:
-    lines = [f"| {where}: synthetic workers (processes) | updates/s | RTT median ms | RTT p99 ms "
-             "| staleness mean / max | server CPU (cores) | busiest server thread | synthetic workers' CPU "
-             "| rest of machine | machine busy (of cores) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [f"| {where}: synthetic workers (processes) | coalesce | accumulate | pushes applied/s "
+             "| rollout gradients/s | Adam steps/s (pushes a step) | server CPU ms a push | RTT median ms "
+             "| RTT p99 ms | staleness mean / max | server CPU (cores) | busiest server thread "
+             "| synthetic workers' CPU | rest of machine | machine busy (of cores) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['workers']} ({r['processes']}) | {r['updates_per_s']:,.0f} | {r['rtt_median_ms']:.2f} | "
-                     f"{r['rtt_p99_ms']:.2f} | {r['staleness_mean']:.2f} / {r['staleness_max']} | "
+        lines.append(f"| {r['workers']} ({r['processes']}) | {r['coalesce']} | {r['accumulate']} | "
+                     f"{r['updates_per_s']:,.0f} | {r['rollout_gradients_per_s']:,.0f} | "
+                     f"{r['steps_per_s']:,.0f} ({r['pushes_per_step']:.2f}) | {r['server_cpu_ms_per_push']:.3f} | "
+                     f"{r['rtt_median_ms']:.2f} | {r['rtt_p99_ms']:.2f} | "
+                     f"{r['staleness_mean']:.2f} / {r['staleness_max']} | "
                      f"{r['server_cpu_cores']:.2f} | {r['server_top_thread_cores']:.2f} | "
                      f"{r['pushers_cpu_cores']:.2f} | {r['rest_cpu_cores']:.2f} | "
                      f"{r['machine_busy_cores']:.2f} / {r['machine_cores']:.1f} |")
@@ -360,7 +407,7 @@ def echo_server(endpoint: str, key: str, reply_bytes: int) -> None:
 
 
 def echo(workers: list[int], seconds: float, request_bytes: int, reply_bytes: int) -> list[dict]:
-    from tests.distributed_fixtures import Processes
+    from tests.cli_process import Processes
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="ps-echo-") as directory:
@@ -472,7 +519,7 @@ def cost(preset: str, repeats: int) -> dict:
 
 def main():
     if len(sys.argv) > 1 and sys.argv[1] == "--synthetic-host":
-        synthetic_host(sys.argv[2], sys.argv[3], sys.argv[4:])
+        synthetic_host(sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5:])
         return
     if len(sys.argv) > 1 and sys.argv[1] == "--echo-server":
         echo_server(sys.argv[2], sys.argv[3], int(sys.argv[4]))
@@ -483,14 +530,18 @@ def main():
     ap.add_argument("--hosts", type=int, default=0, help="0: loopback; N: server host + N worker hosts (netns)")
     ap.add_argument("--seconds", type=float, default=6.0, help="measurement window per worker count")
     ap.add_argument("--threads-per-process", type=int, default=8)
+    ap.add_argument("--coalesce", type=int, nargs="+", default=[1],
+                    help="one server per value (its --coalesce), each measured at every worker count")
+    ap.add_argument("--accumulate", type=int, nargs="+", default=[1],
+                    help="rollouts summed into each synthetic push (as a worker's --accumulate)")
     ap.add_argument("--cost", action="store_true", help="time one push's steps in-process instead")
     ap.add_argument("--repeats", type=int, default=500, help="--cost: pushes timed")
     ap.add_argument("--echo", action="store_true",
                     help="loopback queries to a server shell that only replies (hidden-reward's sizes)")
     ap.add_argument("--out", help="write the results as JSON here")
     args = ap.parse_args()
-    if any(w < 1 for w in args.workers) or args.hosts < 0 or args.threads_per_process < 1:
-        ap.error("--workers, --threads-per-process must be >= 1 and --hosts >= 0")
+    if min(args.workers + args.coalesce + args.accumulate + [args.threads_per_process]) < 1 or args.hosts < 0:
+        ap.error("--workers, --coalesce, --accumulate, --threads-per-process must be >= 1 and --hosts >= 0")
     # every process started here imports tests/ and the packages from this checkout, wherever it runs
     os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
     print(f"load average before: {os.getloadavg()}", flush=True)
@@ -513,7 +564,8 @@ def main():
         started = time.monotonic()
         rows = sweep(args)
         where = "loopback" if args.hosts == 0 else f"{args.hosts} worker hosts"
-        result = {"preset": args.preset, "hosts": args.hosts, "seconds": args.seconds,
+        result = {"preset": args.preset, "hosts": args.hosts, "seconds": args.seconds, "coalesce": args.coalesce,
+                  "accumulate": args.accumulate,
                   "threads_per_process": args.threads_per_process, "cores": os.cpu_count(), "rows": rows,
                   "wall_s": time.monotonic() - started}
         print(f"\n{args.preset}, {where}, {args.seconds:g} s windows, {os.cpu_count()} cores, "

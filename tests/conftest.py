@@ -35,7 +35,7 @@ TIERS = {
         test_worker_accumulate test_worker_connect test_worker_reports test_worker_threads""",
     "system": """
         test_cli_config_file test_cli_train test_deploy_cli test_deploy_launch test_deploy_processes
-        test_distributed_checkpoint test_distributed_faults test_distributed_network
+        test_distributed_checkpoint test_distributed_coalesce test_distributed_faults test_distributed_network
         test_distributed_requests test_distributed_train test_env_pursuit test_hostile_server test_learning
         test_lr_schedule test_mpe_tag_duel test_netns_deploy test_netns_training test_own_env test_plot
         test_presets test_readme test_render test_spread_collisions_by_step""",

@@ -141,22 +141,23 @@ class ParameterServerProcess:
         batches = RequestBatches(self.requests, self.core.cfg.train.coalesce)
         while (batch := batches.next()) is not None:
             kind, queries = batch
-            with contextlib.ExitStack() as answered:  # each query's final reply goes out on exit
+            answered: list[zenoh.Query] = []  # so that a bug answers only the queries still waiting
+            with contextlib.ExitStack() as finals:  # each query's final reply goes out on exit
                 for query in queries:
-                    answered.enter_context(query)
+                    finals.enter_context(query)
                 try:
-                    self._answer(kind, queries)
+                    self._answer(kind, queries, answered)
                 except Exception as error:  # a bug must not stop the server: the caller gets a code
                     self.say(f"internal error answering {kind}: {type(error).__name__}: {error}")
-                    for query in queries:
+                    for query in (q for q in queries if not any(q is a for a in answered)):
                         self.core.count_rejected("internal")
                         with contextlib.suppress(zenoh.ZError):  # already answered, or the caller is gone
                             query.reply_err(protocol.error_reply(self.keys.run, "internal", str(error),
                                                                  self.core.version))
 
-    def _answer(self, kind: str, queries: list[zenoh.Query]) -> None:
+    def _answer(self, kind: str, queries: list[zenoh.Query], answered: list[zenoh.Query]) -> None:
         if kind == "update":
-            self._answer_updates(queries)
+            self._answer_updates(queries, answered)
             return
         (query,) = queries  # only updates come in batches
         if kind == "params":
@@ -165,10 +166,15 @@ class ParameterServerProcess:
         else:
             query.reply(self.keys.ps_status, protocol.status_reply(self.keys.run, self.status()))
 
-    def _answer_updates(self, queries: list[zenoh.Query]) -> None:
+    def _answer_updates(self, queries: list[zenoh.Query], answered: list[zenoh.Query]) -> None:
         """Decode every push, apply those that decode as one batch (``ParameterServerCore.push_batch``),
-        answer each; a push that does not decode is refused alone, before the others are applied."""
+        answer each (entered in ``answered``); a push that does not decode is refused alone, first."""
         run = self.keys.run
+
+        def refuse(query: zenoh.Query, code: str, detail: str) -> None:
+            query.reply_err(protocol.error_reply(run, code, detail, self.core.version))
+            answered.append(query)
+
         taken: list[tuple[zenoh.Query, GradientPush]] = []
         for query in queries:
             data = query.payload.to_bytes() if query.payload is not None else b""
@@ -176,18 +182,19 @@ class ParameterServerProcess:
                 taken.append((query, protocol.decode_push(data, run, self.limit_bytes, self.layouts)))
             except WireError as error:
                 self.core.count_rejected(error.code)
-                query.reply_err(protocol.error_reply(run, error.code, error.message, self.core.version))
+                refuse(query, error.code, error.message)
         if self.stopping.is_set():
             for query, _ in taken:
-                query.reply_err(protocol.error_reply(run, "stopping", "the run is over", self.core.version))
+                refuse(query, "stopping", "the run is over")
             return
         replies = self.core.push_batch([push for _, push in taken]) if taken else []
         for (query, push), reply in zip(taken, replies):
             if not reply.accepted:  # counted by the core
-                query.reply_err(protocol.error_reply(run, reply.error, reply.detail, reply.version))
+                refuse(query, reply.error, reply.detail)
                 continue
             self.applied_by[push.worker] += 1
             query.reply(self.keys.ps_update, protocol.push_reply(run, reply))
+            answered.append(query)
 
     # --- events on the main thread ----------------------------------------------------------
     def _drain_events(self) -> None:

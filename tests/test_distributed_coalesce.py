@@ -1,6 +1,7 @@
 """A real ``a3c2 server --coalesce 8`` with a real ``a3c2 worker --accumulate 2`` and pushers of
-this test's own that keep its queue full: pushes are applied in fewer Adam steps than pushes, none
-is refused, the worker trains on, and the checkpoint numbers every push it applied."""
+this test's own that keep its queue full: pushes are applied in fewer Adam steps than pushes, bad
+ones among them are refused alone, the worker trains on, and the checkpoint numbers every push
+the server applied."""
 
 import threading
 
@@ -13,6 +14,7 @@ from tests.cli_process import wait_for
 from tests.distributed_fixtures import Client, free_endpoint, status_of, unique_run, worker_updates
 
 PUSHERS = 6
+BAD = 5
 DEADLINE_S = 90.0
 
 
@@ -47,13 +49,18 @@ def test_a_coalescing_server_applies_every_push_in_fewer_steps(processes, tmp_pa
             return s["updates_applied"] > s["version"] + 50 and worker_updates(s, "w0") >= 5 and s["env_steps"] > 0
 
         wait_for(coalesced_and_worker_trains, DEADLINE_S, "coalesced steps and the worker's pushes applied")
+        for i in range(BAD):  # amid the others' pushes, so some land in their batches: refused alone
+            ok, reply = client.push("bad", i + 1, client.params()[0], value=float("nan"))
+            assert not ok and reply["code"] == "not_finite", reply
+            ok, reply = client.update(b"not msgpack")
+            assert not ok and reply["code"] == "malformed", reply
     finally:
         stop.set()
         for thread in pushers:
             thread.join(timeout=30)
     status = status_of(client)
     client.close()
-    assert status["updates_rejected"] == {}
+    assert status["updates_rejected"] == {"not_finite": BAD, "malformed": BAD}
     assert sum(w["updates_applied"] for w in status["workers"].values()) == status["updates_applied"]
     server.signal(15)
     assert server.wait(60) == 0, server.stderr()[-3000:]

@@ -50,7 +50,7 @@ class AgentPolicy:
 
     def action_log_std(self) -> torch.Tensor:
         """A Box agent's Gaussian log standard deviations [A]."""
-        return self.nets.actor_log_std
+        return self.nets.log_std()
 
 
 def policy_from_params(cfg: Config, shape: EnvShape, agent: int, params: dict) -> AgentPolicy:

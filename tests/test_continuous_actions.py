@@ -16,7 +16,13 @@ from a3c2.algo.channel import Channel
 from a3c2.algo.env_shape import EnvShape
 from a3c2.algo.loss import a3c2_loss
 from a3c2.algo.team_networks import Team, group_specs
-from a3c2.net.gaussian_head import gaussian_entropy, gaussian_log_prob, sample_gaussian
+from a3c2.net.gaussian_head import (
+    capped_log_std,
+    gaussian_entropy,
+    gaussian_log_prob,
+    log_std_caps,
+    sample_gaussian,
+)
 from a3c2.tools.evaluation import evaluate
 from a3c2.wire.codec import WireError
 from deploy.messages import Action, decode_from_agent, encode_action
@@ -117,6 +123,33 @@ def test_log_std_gradient_matches_finite_differences_with_padded_actions():
     ro_padded.actions = padded
     same = a3c2_loss(team, ch, ro, cfg.train).total.item()
     assert a3c2_loss(team, ch, ro_padded, cfg.train).total.item() == pytest.approx(same, rel=1e-12)
+
+
+def test_log_std_is_soft_capped_at_half_the_box_width():
+    # Box [0, 1] (cap log 0.5), [-2, 2] (cap log 2) and unbounded (no cap), by hand.
+    caps = log_std_caps((0.0, -2.0, -math.inf), (1.0, 2.0, math.inf))
+    assert caps == (math.log(0.5), math.log(2.0), math.inf)
+    cap = torch.tensor(caps, dtype=torch.float64)
+    raw = torch.tensor([math.log(0.5), -3.0, 5.0], dtype=torch.float64, requires_grad=True)
+    out = capped_log_std(raw, cap)
+    expected = [math.log(0.5) - math.log(2.0), math.log(2.0) - math.log1p(math.exp(math.log(2.0) + 3.0)), 5.0]
+    assert out.tolist() == pytest.approx(expected, rel=1e-12)
+    out.sum().backward()  # d/draw = sigmoid(cap - raw): 1/2 at the cap, 1 where uncapped; no NaN
+    assert raw.grad.tolist() == pytest.approx([0.5, 1 / (1 + math.exp(-(math.log(2.0) + 3.0))), 1.0], rel=1e-12)
+    # However far the raw value is pushed (an entropy bonus alone would), the std stays in the Box.
+    assert capped_log_std(torch.tensor([50.0, 50.0, 50.0], dtype=torch.float64), cap)[:2].tolist() == \
+        pytest.approx([math.log(0.5), math.log(2.0)], abs=1e-12)
+
+
+def test_a_box_group_starts_at_the_configured_log_std_and_caps_it_by_its_agents_bounds():
+    cfg = tiny_config()
+    cfg.model.action_log_std = -0.5
+    team = build_team(cfg, sized_shape(2, (2, 2), (3, 3), roles=("a", "a"), continuous=True))
+    # sized_shape's Boxes are [-1, 1]: the cap is log 1 = 0, and the start -0.5 is below it
+    assert team.action_log_std().flatten().tolist() == pytest.approx([-0.5] * 6, abs=1e-6)
+    cfg.model.action_log_std = 1.0  # above the cap: the start is just under it
+    high = build_team(cfg, sized_shape(1, (2,), (2,), continuous=True)).action_log_std()
+    assert ((high < 0) & (high > -0.02)).all()
 
 
 # --------------------------------------------------------------------------- the env side

@@ -9,6 +9,7 @@ import torch
 from a3c2.algo.channel_draws import message_dim, rc_dim
 from a3c2.algo.env_shape import EnvShape
 from a3c2.config import Config
+from a3c2.net.gaussian_head import log_std_caps
 from a3c2.net.networks import GroupNets, GroupSpec
 
 
@@ -29,11 +30,18 @@ def group_specs(cfg: Config, shape: EnvShape) -> list[GroupSpec]:
         n_actions, is_box = acts.pop()
         specs.append(GroupSpec(
             name=key, agents=members, obs_dim=obs_dim, num_actions=n_actions, continuous=is_box,
+            log_std_caps=group_log_std_caps(shape, members) if is_box else (),
             critic_dim=shape.state_dim if cfg.model.centralized_critic else obs_dim,
             rc_dim=rc_dim(cfg.channel, n, cc, shape.graph_roles),
             message_dim=message_dim(cfg.channel, n, cc),
         ))
     return specs
+
+
+def group_log_std_caps(shape: EnvShape, members) -> tuple[float, ...]:
+    """A Box group's log std caps: the tightest of its agents' Boxes, value by value."""
+    caps = [log_std_caps(shape.action_boxes[j].low, shape.action_boxes[j].high) for j in members]
+    return tuple(min(values) for values in zip(*caps))
 
 
 # Logit of the actions a group does not have (a speaker with one action beside a listener with
@@ -104,7 +112,7 @@ class Team(torch.nn.Module):
         (padding entries 0: ``action_mask`` keeps them out of every sum)."""
         rows = [None] * self.num_agents
         for s in self.specs:
-            log_std = torch.nn.functional.pad(self.groups[s.name].actor_log_std, (0, self.max_actions - s.num_actions))
+            log_std = torch.nn.functional.pad(self.groups[s.name].log_std(), (0, self.max_actions - s.num_actions))
             for j in s.agents:
                 rows[j] = log_std
         return torch.stack(rows)

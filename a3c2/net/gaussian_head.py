@@ -19,6 +19,30 @@ import torch
 LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
 
 
+def log_std_caps(low, high) -> tuple[float, ...]:
+    """Each action value's largest log standard deviation: log of half its Box's width (inf where
+    the Box is unbounded). A wider Gaussian puts its mass at the clipped bounds, where the reward
+    no longer depends on the width, so an entropy bonus alone would widen it without end (mpe-spread
+    with the preset's weight of 0.1 reached a standard deviation of e^7 on a [0, 1] Box)."""
+    return tuple(math.log((h - lo) / 2) if math.isfinite(h - lo) else math.inf for lo, h in zip(low, high))
+
+
+def capped_log_std(raw: torch.Tensor, cap: torch.Tensor) -> torch.Tensor:
+    """cap - softplus(cap - raw): about ``raw`` well below the cap, never above it, smooth (so the
+    exact gradient stays exact); ``raw`` itself where the cap is inf."""
+    finite = torch.isfinite(cap)
+    safe = torch.where(finite, cap, torch.zeros_like(cap))  # no inf - inf in the branch not taken
+    return torch.where(finite, safe - torch.nn.functional.softplus(safe - raw), raw)
+
+
+def uncapped_log_std(target: float, cap: float) -> float:
+    """The raw value whose capped log std is ``target`` (a target at or above the cap: just under it)."""
+    if not math.isfinite(cap):
+        return target
+    gap = max(cap - target, 0.01)
+    return cap - math.log(math.expm1(gap))
+
+
 def sample_gaussian(mean: torch.Tensor, log_std: torch.Tensor, generator: torch.Generator,
                     greedy: bool = False) -> torch.Tensor:
     """One float action per row of means [..., A] (log_std broadcasts against it); greedy: the mean."""

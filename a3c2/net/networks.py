@@ -3,11 +3,14 @@ sized as in Table 1 of the paper (docs/METHOD.md)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from a3c2.net.gaussian_head import capped_log_std, uncapped_log_std
 
 
 class MLP(nn.Sequential):
@@ -57,6 +60,8 @@ class GroupSpec:
     rc_dim: int  # size of the received-communication input
     message_dim: int  # outputs of the communication network (CC, or CC per receiver)
     continuous: bool = False  # a Gaussian head (Box actions: a3c2/net/gaussian_head.py), else a softmax
+    # A Gaussian head's largest log std per action value (gaussian_head.log_std_caps); () none
+    log_std_caps: tuple[float, ...] = ()
 
 
 class GroupNets(nn.Module):
@@ -79,8 +84,13 @@ class GroupNets(nn.Module):
             # The head's outputs are the Gaussian's mean; its log standard deviation is one learned
             # value per action entry, not a function of the observation (as A3C's continuous runs and
             # PPO do): the entropy then has no sampled term and the exploration cannot collapse on a
-            # single observation. Named "actor_..." so deploy keeps it with the actor.
-            self.actor_log_std = nn.Parameter(torch.full((spec.num_actions,), float(action_log_std)))
+            # single observation. Named "actor_..." so deploy keeps it with the actor. It is soft-capped
+            # at half the Box's width (``log_std``); the raw start is the one whose capped value is
+            # ``action_log_std``.
+            caps = spec.log_std_caps or (math.inf,) * spec.num_actions
+            self.register_buffer("log_std_cap", torch.tensor(caps, dtype=torch.float32), persistent=False)
+            start = [uncapped_log_std(float(action_log_std), cap) for cap in caps]
+            self.actor_log_std = nn.Parameter(torch.tensor(start, dtype=torch.float32))
         if rc_weights == "zero":
             first = (self.actor_body if actor_gru else self.actor)._linears[0]
             with torch.no_grad():
@@ -109,6 +119,10 @@ class GroupNets(nn.Module):
         h = self.actor_gru_cell(z.reshape(-1, z.shape[-1]), hidden.reshape(-1, self.gru_size))
         h = h.reshape(*shape, self.gru_size)
         return self.actor_head(h), h
+
+    def log_std(self) -> torch.Tensor:
+        """A Gaussian head's log standard deviations [num_actions], soft-capped (gaussian_head.py)."""
+        return capped_log_std(self.actor_log_std, self.log_std_cap.to(self.actor_log_std.dtype))
 
     def value(self, critic_in: torch.Tensor) -> torch.Tensor:
         return self.critic(critic_in).squeeze(-1)

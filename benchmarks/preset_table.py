@@ -7,6 +7,10 @@ episodes with the same episode-fair counting (every env copy contributes equally
 
     python benchmarks/preset_table.py --seeds 1 2 3 --episodes 500 --machine epyc-2c --out runs/presets
 
+A run whose ``OUT/P-KIND-sS/measured.json`` exists (its eval and wall time, written when it
+finished) is reused, so a sweep stopped part way goes on where it stopped; ``--kinds cc`` runs
+the channel only.
+
 Prints a markdown table (preset, budget, wall time, return CC>0, CC=0, random, the preset's key
 metric), writes every number to OUT/results.jsonl, and writes one record per preset,
 OUT/preset-P.json, in the format of docs/results/ (a3c2/tools/results.py): the command, the
@@ -56,6 +60,18 @@ def train(preset: str, cc: int | None, seed: int, run_dir: Path, extra: list[str
     return time.monotonic() - start
 
 
+def measured(preset: str, cc: int | None, seed: int, run_dir: Path, extra: list[str], episodes: int):
+    """(wall time, eval) of one run: the finished run's own record when there is one, else trained now."""
+    done = run_dir / "measured.json"
+    if done.is_file():
+        m = json.loads(done.read_text())
+        return m["wall_s"], m["eval"]
+    wall = train(preset, cc, seed, run_dir, extra)
+    result = evaluate(run_dir, episodes)
+    done.write_text(json.dumps({"wall_s": wall, "eval": result}))
+    return wall, result
+
+
 def evaluate(run_dir: Path, episodes: int) -> dict:
     out = subprocess.run([*A3C2, "eval", str(run_dir), "--episodes", str(episodes), "--seed", "99", "--json"],
                          check=True, capture_output=True, text=True).stdout
@@ -75,10 +91,12 @@ def row(preset: str, results: list[dict], rand: dict) -> str:
     metric = key_metric(preset)
 
     def mean(kind: str, key: str) -> str:
-        vals = [r[kind][key] for r in results]
+        vals = [r[kind][key] for r in results if kind in r]
+        if not vals:
+            return "–"
         return f"{np.mean(vals):.2f}" + (f" ± {np.std(vals, ddof=1):.2f}" if len(vals) > 1 else "")
 
-    wall = np.median([r["wall_cc"] for r in results] + [r["wall_cc0"] for r in results])
+    wall = np.median([r[f"wall_{k}"] for r in results for k in ("cc", "cc0") if f"wall_{k}" in r])
     return (f"| {preset} | {cfg.train.max_steps:,} | {wall:.0f} s | {mean('cc', 'return_mean')} "
             f"| {mean('cc0', 'return_mean')} | {rand['return_mean']:.2f} "
             f"| {metric[4:]}: {mean('cc', metric)} / {mean('cc0', metric)} / {rand[metric]:.2f} |")
@@ -93,13 +111,15 @@ def record(preset: str, results: list[dict], episodes: int, machine: str, extra:
     groups = {}
     for kind, label, cc in (("channel", "preset", ""), ("silent", "CC = 0", " --comm-channels 0")):
         key = "cc" if kind == "channel" else "cc0"
+        if not any(key in r for r in results):
+            continue
         groups[kind] = {
             "label": label, **where, "episodes": episodes,
             "command": f"a3c2 train --preset {preset} --seed S{cc}{' ' + flags if flags else ''} --out DIR "
                        f"&& a3c2 eval DIR --episodes {episodes} --seed 99 --json",
             "runs": [{"seed": r["seed"], "return": r[key]["return_mean"],
                       **({metric: r[key][metric]} if metric and metric in r[key] else {}),
-                      "wall_alone_s": r[f"wall_{key}"]} for r in results]}
+                      "wall_alone_s": r[f"wall_{key}"]} for r in results if key in r]}
     return {"preset": preset, "env_steps": cfg.train.max_steps,
             "columns": [{"key": "return", "label": "greedy return"},
                         *([{"key": metric, "label": metric[4:]}] if metric else []),
@@ -112,6 +132,8 @@ def main():
     ap.add_argument("--presets", nargs="+", default=preset_names(), choices=preset_names())
     ap.add_argument("--seeds", type=int, nargs="+", default=[1])
     ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--kinds", nargs="+", default=["cc", "cc0"], choices=["cc", "cc0"],
+                    help="the channel (cc) and its CC=0 twin (cc0), or one of them")
     ap.add_argument("--out", type=Path, default=Path("runs/presets"))
     ap.add_argument("--machine", required=True, help="this machine's id in docs/results/machines.json")
     ap.add_argument("--extra", nargs=argparse.REMAINDER, default=[],
@@ -125,9 +147,10 @@ def main():
         for seed in args.seeds:
             result = {"preset": preset, "seed": seed}
             for kind, cc in (("cc", None), ("cc0", 0)):
-                run_dir = args.out / f"{preset}-{kind}-s{seed}"
-                result[f"wall_{kind}"] = train(preset, cc, seed, run_dir, args.extra)
-                result[kind] = evaluate(run_dir, args.episodes)
+                if kind in args.kinds:
+                    run_dir = args.out / f"{preset}-{kind}-s{seed}"
+                    wall, result[kind] = measured(preset, cc, seed, run_dir, args.extra, args.episodes)
+                    result[f"wall_{kind}"] = wall
             results.append(result)
             with open(args.out / "results.jsonl", "a") as f:
                 f.write(json.dumps(result) + "\n")

@@ -8,8 +8,8 @@ episodes with the same episode-fair counting (every env copy contributes equally
     python benchmarks/preset_table.py --seeds 1 2 3 --episodes 500 --machine epyc-2c --out runs/presets
 
 A run whose ``OUT/P-KIND-sS/measured.json`` exists (its eval and wall time, written when it
-finished) is reused, so a sweep stopped part way goes on where it stopped; ``--kinds cc`` runs
-the channel only.
+finished) is reused, so a sweep stopped part way goes on where it stopped; ``--kinds cc`` trains
+the channel only (a CC=0 run finished before still counts in the table and the record).
 
 Prints a markdown table (preset, budget, wall time, return CC>0, CC=0, random, the preset's key
 metric), writes every number to OUT/results.jsonl, and writes one record per preset,
@@ -147,8 +147,9 @@ def main():
         for seed in args.seeds:
             result = {"preset": preset, "seed": seed}
             for kind, cc in (("cc", None), ("cc0", 0)):
-                if kind in args.kinds:
-                    run_dir = args.out / f"{preset}-{kind}-s{seed}"
+                run_dir = args.out / f"{preset}-{kind}-s{seed}"
+                # A kind not asked for still counts where an earlier sweep finished it.
+                if kind in args.kinds or (run_dir / "measured.json").is_file():
                     wall, result[kind] = measured(preset, cc, seed, run_dir, args.extra, args.episodes)
                     result[f"wall_{kind}"] = wall
             results.append(result)

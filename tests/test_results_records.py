@@ -65,3 +65,39 @@ def test_cite_formats():
     text = results.cite("{g.x:range1} {g.x:n} {g.x:values0} {g.y:mean3} {n:mean0}", rec, {})
     assert text == "1.0 to 3.0 3 1 / 2 / 3 0.500 4"
     assert results.cite("{g.x:pct0}", {"groups": {"g": {"runs": [{"x": 0.5}]}}}, {}) == "50 %"
+
+
+def test_cite_se_median_and_differences():
+    rec = {"groups": {"a": {"runs": [{"x": 1.0}, {"x": 2.0}, {"x": 6.0}]}, "b": {"runs": [{"x": 0.0}, {"x": 0.0}]}}}
+    assert results.cite("{a.x:se} {a.x:median1}", rec, {}) == "1.53 2.0"
+    assert results.cite("{a.x~a.x:diff}", {"groups": {"a": {"runs": [{"x": 1.0}, {"x": 3.0}]}}}, {}) == "+0.00 (0.0 se)"
+    two = {"groups": {"a": rec["groups"]["a"], "b": {"runs": [{"x": 0.0}, {"x": 1.0}]}}}
+    assert results.cite("{a.x~b.x:diff1}", two, {}) == "+2.5 (1.6 se)"
+
+
+def test_a_group_takes_the_runs_it_includes_and_a_text_may_be_lines(tmp_path):
+    root = _copy(tmp_path)
+    records = results.load_records(root)
+    silent = records["preset-hidden-reward"]["groups"]["silent"]
+    home = records["fig10-hidden-reward"]["groups"]["cc0"]
+    assert silent["runs"][:len(home["runs"])] == home["runs"] and len(silent["runs"]) == len(home["runs"]) + 1
+    made = results.blocks(records)
+    assert made["fig10-hidden-reward-table"].count("\n") >= 7
+
+
+def _good(env: str, evaluation: dict) -> float:
+    groups = {"adversary": ("agent",), "crypto": ("alice", "bob")}[env]
+    return sum(evaluation[f"return/group/{g}_mean"] for g in groups)
+
+
+def test_the_mixed_motive_record_is_its_run_files():
+    rows = [json.loads(line) for line in (ROOT / "docs/runs/mixed-motive/results.jsonl").read_text().splitlines()
+            if line.strip()]
+    groups = results.load_records(ROOT)["mixed-motive"]["groups"]
+    assert sum(len(g["runs"]) for g in groups.values()) == len(rows)
+    for row in rows:
+        runs = groups[f"{row['env']}-{row['kind']}"]["runs"]
+        run = next(r for r in runs if r.get("seed") == row.get("seed"))
+        assert run["return"] == row["eval"]["return_mean"]
+        assert abs(run["good"] - _good(row["env"], row["eval"])) < 1e-12
+        assert run.get("env_steps") == row.get("env_steps") and run.get("wall_s") == row.get("wall_s")

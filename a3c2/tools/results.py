@@ -17,10 +17,17 @@ when one differs from its record. After changing a record (or after a benchmark 
 Text in a record may cite values with ``{REF}`` or ``{REF:FMT}``. REF is a dotted path into the
 record (or, when its first part names another record, into that one) ending at a quantity: a
 group's ``runs`` give mean ± std over runs (ddof = 1), a number gives itself. FMT is one of
-``ms`` (mean ± std, the default), ``mean``, ``std``, ``range``, ``min``, ``max``, ``values``
-(each run's value, " / " between), ``pcts`` (the same as percents),
+``ms`` (mean ± std, the default), ``mean``, ``std``, ``se`` (std / sqrt(n)), ``median``, ``range``,
+``min``, ``max``, ``values`` (each run's value, " / " between), ``pcts`` (the same as percents),
 ``n`` (the number of runs), ``pct`` (a fraction as percent)
 or ``text`` (a string field as is), followed by the digits (``ms3``; 2 unless said).
+``{A~B:diff}`` cites a difference of two quantities, A's mean less B's, with how many standard
+errors of the difference it is (``+3.28 (6.5 se)``; both need per-run values).
+
+A record's ``texts`` (a string, or a list of lines joined by newlines) render as the blocks
+``NAME-KEY``: a table written as text with its numbers cited. A group may take its first runs
+from another record's group (``"include": "RECORD.GROUP"``), so that runs two tables share have
+one home.
 """
 
 from __future__ import annotations
@@ -40,7 +47,7 @@ DOCS = ("README.md", "docs")
 PRESETS_TOML = Path("a3c2/presets.toml")
 REQUIRED = ("command", "commit", "date", "machine")
 BLOCK = re.compile(r"(<!-- results:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /results:(?P=name) -->)", re.S)
-REF = re.compile(r"\{(?P<ref>[\w./-]+?)(?::(?P<fmt>[a-z]+)(?P<digits>\d*))?\}")
+REF = re.compile(r"\{(?P<ref>[\w./~-]+?)(?::(?P<fmt>[a-z]+)(?P<digits>\d*))?\}")
 
 
 def provenance(machine: str, root: Path = ROOT) -> dict:
@@ -55,7 +62,13 @@ def provenance(machine: str, root: Path = ROOT) -> dict:
 
 
 def load_records(root: Path = ROOT) -> dict[str, dict]:
-    return {p.stem: json.loads(p.read_text()) for p in sorted((root / RECORDS).glob("*.json"))}
+    records = {p.stem: json.loads(p.read_text()) for p in sorted((root / RECORDS).glob("*.json"))}
+    for rec in records.values():
+        for group in rec.get("groups", {}).values():
+            if "include" in group:
+                name, _, gname = group["include"].partition(".")
+                group["runs"] = [dict(run) for run in records[name]["groups"][gname]["runs"]] + group.get("runs", [])
+    return records
 
 
 # ---- values -----------------------------------------------------------------------------------
@@ -106,8 +119,14 @@ def shown(q: dict, fmt: str = "ms", digits: int = 2) -> str:
         return {"min": _num(lo, digits), "max": _num(hi, digits)}.get(fmt, f"{_num(lo, digits)} to {_num(hi, digits)}")
     if not vals and "mean" not in q:
         return shown(q, "range", digits)
+    if fmt == "median":
+        ordered = sorted(vals)
+        mid = len(ordered) // 2
+        return _num(ordered[mid] if len(ordered) % 2 else (ordered[mid - 1] + ordered[mid]) / 2, digits)
     mean = _mean(vals) if vals else q["mean"]
     std = _std(vals) if vals else q.get("std", float("nan"))
+    if fmt == "se":
+        return _num(std / math.sqrt(len(vals) if vals else q["n"]), digits)
     if fmt == "mean":
         return _num(mean, digits)
     if fmt == "std":
@@ -129,11 +148,26 @@ def resolve(ref: str, record: dict, records: dict[str, dict]):
     return node
 
 
+def _se_count(x: float) -> str:
+    return f"{x:.0f}" if abs(x) >= 9.95 else f"{x:.1f}"
+
+
+def difference(a: dict, b: dict, digits: int = 2) -> str:
+    """A's mean less B's, and that in standard errors of the difference: ``+3.28 (6.5 se)``."""
+    va, vb = a["values"], b["values"]
+    d = _mean(va) - _mean(vb)
+    se = math.sqrt(_std(va) ** 2 / len(va) + _std(vb) ** 2 / len(vb))
+    return f"{d:+.{digits}f} ({_se_count(abs(d) / se)} se)"
+
+
 def cite(text: str, record: dict, records: dict[str, dict]) -> str:
     """Text with every ``{REF:FMT}`` replaced by the value it names."""
     def one(m: re.Match) -> str:
-        node = resolve(m["ref"], record, records)
         fmt, digits = m["fmt"] or "ms", int(m["digits"]) if m["digits"] else 2
+        if "~" in m["ref"]:
+            a, b = (resolve(r, record, records) for r in m["ref"].split("~"))
+            return difference(a, b, digits)
+        node = resolve(m["ref"], record, records)
         if fmt == "text" or isinstance(node, str):
             return str(node)
         if isinstance(node, (int, float)):
@@ -286,7 +320,7 @@ def blocks(records: dict[str, dict]) -> dict[str, str]:
         if "columns" in rec:
             out[f"runs-{name}"] = runs_table(rec, records)
         for key, text in rec.get("texts", {}).items():
-            out[f"{name}-{key}"] = cite(text, rec, records)
+            out[f"{name}-{key}"] = cite(text if isinstance(text, str) else "\n".join(text), rec, records)
     return out
 
 

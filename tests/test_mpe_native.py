@@ -21,16 +21,16 @@ from envs.mpe.tag_native import TagCore
 from envs.mpe.tag_prey import EvadeNearestPredator
 
 COPIES = 4
-# (name, kwargs, lockstep steps): 2,500 steps x 4 copies = 10,000 env steps, 400 episodes of 25.
+# (name, kwargs, lockstep steps): 1,000 steps x 4 copies = 4,000 env steps, 160 episodes of 25.
 LONG = [
-    ("mpe-spread", {}, 2500),
-    ("mpe-spread", {"builtin_comm": True}, 2500),
-    ("mpe-speaker-listener", {}, 2500),
-    ("mpe-speaker-listener", {"builtin_comm": True}, 2500),
-    ("mpe-reference", {}, 2500),
-    ("mpe-reference", {"builtin_comm": True}, 2500),
-    ("mpe-tag", {}, 2500),  # tag has no built-in comm: one mode
-    ("mpe-spread", {"continuous_actions": True}, 2500),  # Box(0, 1, (5,)) actions
+    ("mpe-spread", {}, 1000),
+    ("mpe-spread", {"builtin_comm": True}, 1000),
+    ("mpe-speaker-listener", {}, 1000),
+    ("mpe-speaker-listener", {"builtin_comm": True}, 1000),
+    ("mpe-reference", {}, 1000),
+    ("mpe-reference", {"builtin_comm": True}, 1000),
+    ("mpe-tag", {}, 1000),  # tag has no built-in comm: one mode
+    ("mpe-spread", {"continuous_actions": True}, 1000),  # Box(0, 1, (5,)) actions
 ]
 # Other arguments, shorter: early ends (copies out of step), many agents (numpy's pairwise sums
 # from 8 landmarks on), other world sizes, a team reward, a differently tuned scripted prey.

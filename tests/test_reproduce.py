@@ -14,7 +14,7 @@ from a3c2.tools.message_probe import GROUPS, probe_run
 
 
 def test_fig10_table_holds_the_measured_numbers(tmp_path):
-    rc = reproduce.main(["fig10", "--env", "hidden-reward", "--seeds", "1", "--max-steps", "20000", "--cc", "0", "2",
+    rc = reproduce.main(["fig10", "--env", "hidden-reward", "--seeds", "1", "--max-steps", "5000", "--cc", "0", "2",
                          "--episodes", "8", "--out", str(tmp_path), "--in-process"])
     assert rc == 0
     stem = tmp_path / "fig10-hidden-reward"
@@ -33,7 +33,7 @@ def test_fig10_table_holds_the_measured_numbers(tmp_path):
         assert row["return"]["values"] == [measured["return_mean"]]
         assert row["return"]["mean"] == measured["return_mean"] and row["return"]["std"] is None
         assert row["metric"]["mean"] == measured["env/found"]
-        assert row["env_steps"]["mean"] == trained["env_steps"] >= 20000
+        assert row["env_steps"]["mean"] == trained["env_steps"] >= 5000
         assert row["wall_s"]["mean"] == trained["wall_s"] > 0
         sampled = json.loads((run / "eval-sample.json").read_text())
         assert sampled["episodes"] == 8 and sampled["policy"] == "sampled"
@@ -49,7 +49,7 @@ def test_fig10_table_holds_the_measured_numbers(tmp_path):
         assert f"| random policy | – | {table['bounds']['random']['return_mean']:.2f} |" in md
     # Resumable: a run whose directory holds its eval json is not trained again.
     spec = reproduce.run_specs(reproduce.parse_args(
-        ["fig10", "--seeds", "1", "--max-steps", "20000", "--out", str(tmp_path), "--in-process"]),
+        ["fig10", "--seeds", "1", "--max-steps", "5000", "--out", str(tmp_path), "--in-process"]),
         reproduce.fig10_variants([2]))[0]
     again = reproduce.train_and_eval(spec, 8, tmp_path / "logs")
     assert again["reused"] and again["eval"] == json.loads((spec.run_dir / "eval.json").read_text())

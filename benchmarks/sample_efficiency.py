@@ -42,26 +42,39 @@ class RolloutConfig:
     envs: int
     t_max: int
     lr: float
+    accumulate: int = 1  # rollouts summed into one push (``--accumulate``)
+    coalesce: int = 1  # queued pushes the server applies as one step (``--coalesce``)
 
     @classmethod
     def parse(cls, text: str) -> "RolloutConfig":
-        """``BxT@LR``, e.g. ``32x5@3e-3``."""
+        """``BxT@LR``, then optionally ``+aK`` (accumulate K) and ``+cN`` (coalesce N): ``32x5@3e-3+a4``."""
         try:
-            shape, lr = text.split("@")
+            head, *options = text.split("+")
+            shape, lr = head.split("@")
             b, t = shape.split("x")
-            return cls(int(b), int(t), float(lr))
+            extra = {"a": 1, "c": 1}
+            for option in options:
+                if option[:1] not in extra:
+                    raise ValueError(option)
+                extra[option[0]] = int(option[1:])
+            return cls(int(b), int(t), float(lr), extra["a"], extra["c"])
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not BxT@LR (e.g. 32x5@3e-3)") from None
+            raise argparse.ArgumentTypeError(f"{text!r} is not BxT@LR[+aK][+cN] (e.g. 32x5@3e-3+a4)") from None
 
     @property
     def key(self) -> str:
-        return f"{self.envs}x{self.t_max}@{self.lr:g}"
+        extra = f"+a{self.accumulate}" if self.accumulate != 1 else ""
+        extra += f"+c{self.coalesce}" if self.coalesce != 1 else ""
+        return f"{self.envs}x{self.t_max}@{self.lr:g}{extra}"
+
+    def flags(self) -> list[str]:
+        return ["--envs-per-worker", str(self.envs), "--t-max", str(self.t_max), "--lr", str(self.lr),
+                "--accumulate", str(self.accumulate), "--coalesce", str(self.coalesce)]
 
 
 def train(preset: str, cfg: RolloutConfig, seed: int, seconds: float, interval: float, out: Path) -> list[dict]:
     run_dir = out / f"{cfg.key}-s{seed}"
-    cmd = [*A3C2, "train", "--preset", preset, "--envs-per-worker", str(cfg.envs), "--t-max", str(cfg.t_max),
-           "--lr", str(cfg.lr), "--max-time", str(seconds), "--max-steps", str(10**12),
+    cmd = [*A3C2, "train", "--preset", preset, *cfg.flags(), "--max-time", str(seconds), "--max-steps", str(10**12),
            "--log-interval", str(interval), "--seed", str(seed), "--out", str(run_dir), "--no-progress"]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
     return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]

@@ -23,6 +23,7 @@ from a3c2.net.gaussian_head import (
     log_std_caps,
     sample_gaussian,
 )
+from a3c2.net.networks import BoxSquash
 from a3c2.tools.evaluation import evaluate
 from a3c2.wire.codec import WireError
 from deploy.messages import Action, decode_from_agent, encode_action
@@ -150,6 +151,23 @@ def test_a_box_group_starts_at_the_configured_log_std_and_caps_it_by_its_agents_
     cfg.model.action_log_std = 1.0  # above the cap: the start is just under it
     high = build_team(cfg, sized_shape(1, (2,), (2,), continuous=True)).action_log_std()
     assert ((high < 0) & (high > -0.02)).all()
+
+
+def test_the_mean_is_squashed_into_a_bounded_box_and_free_where_asked_or_unbounded():
+    squash = BoxSquash((0.0, -2.0, -math.inf), (1.0, 2.0, math.inf))
+    x = torch.tensor([[0.0, math.log(3.0), 7.5], [-50.0, 50.0, -7.5]])
+    # low + (high - low) * sigmoid(x): sigmoid(log 3) = 3/4; the unbounded entry is left as it is
+    assert squash(x).flatten().tolist() == pytest.approx([0.5, -2.0 + 4 * 0.75, 7.5, 0.0, 2.0, -7.5], abs=1e-6)
+    shape = sized_shape(1, (2,), (2,), continuous=True)  # a Box [-1, 1]^2
+    cfg = tiny_config()
+    boxed = build_team(cfg, shape, seed=3)
+    cfg.model.action_mean = "free"
+    free = build_team(cfg, shape, seed=3)
+    obs, rc = torch.randn(4, 1, 2), torch.zeros(4, 1, boxed.specs[0].rc_dim)
+    raw, _ = free.logits(obs * 10, rc)
+    means, _ = boxed.logits(obs * 10, rc)
+    assert (raw.abs() > 1).any() and (means.abs() <= 1).all()  # the free mean leaves the Box, the boxed one cannot
+    torch.testing.assert_close(means, 2 * torch.sigmoid(raw) - 1)
 
 
 # --------------------------------------------------------------------------- the env side

@@ -31,6 +31,7 @@ def group_specs(cfg: Config, shape: EnvShape) -> list[GroupSpec]:
         specs.append(GroupSpec(
             name=key, agents=members, obs_dim=obs_dim, num_actions=n_actions, continuous=is_box,
             log_std_caps=group_log_std_caps(shape, members) if is_box else (),
+            **(group_mean_box(shape, members) if is_box and cfg.model.action_mean == "box" else {}),
             critic_dim=shape.state_dim if cfg.model.centralized_critic else obs_dim,
             rc_dim=rc_dim(cfg.channel, n, cc, shape.graph_roles),
             message_dim=message_dim(cfg.channel, n, cc),
@@ -42,6 +43,13 @@ def group_log_std_caps(shape: EnvShape, members) -> tuple[float, ...]:
     """A Box group's log std caps: the tightest of its agents' Boxes, value by value."""
     caps = [log_std_caps(shape.action_boxes[j].low, shape.action_boxes[j].high) for j in members]
     return tuple(min(values) for values in zip(*caps))
+
+
+def group_mean_box(shape: EnvShape, members) -> dict:
+    """A Box group's bounds for its squashed mean: the tightest of its agents' Boxes."""
+    boxes = [shape.action_boxes[j] for j in members]
+    return {"action_low": tuple(max(values) for values in zip(*(b.low for b in boxes))),
+            "action_high": tuple(min(values) for values in zip(*(b.high for b in boxes)))}
 
 
 # Logit of the actions a group does not have (a speaker with one action beside a listener with

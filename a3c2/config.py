@@ -120,10 +120,10 @@ class ModelConfig:
     action_log_std: float = -0.5
     """Box (continuous) actions only: the initial log standard deviation of the Gaussian policy
     head, one learned value per action entry (-0.5: a standard deviation of 0.61)"""
-    action_mean: Literal["box", "free"] = "box"
-    """Box actions only: the Gaussian's mean squashed into the Box's bounds (box: low + (high -
-    low) * sigmoid, where both bounds are finite), or the head's output as it is (free); a free
-    mean can leave the Box, where every sample clips to one bound and the policy stops exploring"""
+    action_mean: Literal["free", "box"] = "free"
+    """Box actions only: the Gaussian's mean as the head outputs it (free), or squashed into the
+    Box's bounds (box: low + (high - low) * sigmoid, where both bounds are finite), so that it
+    cannot leave the Box, where every sample clips to one bound"""
 
 
 @dataclass

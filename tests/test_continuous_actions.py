@@ -160,14 +160,28 @@ def test_the_mean_is_squashed_into_a_bounded_box_and_free_where_asked_or_unbound
     assert squash(x).flatten().tolist() == pytest.approx([0.5, -2.0 + 4 * 0.75, 7.5, 0.0, 2.0, -7.5], abs=1e-6)
     shape = sized_shape(1, (2,), (2,), continuous=True)  # a Box [-1, 1]^2
     cfg = tiny_config()
-    boxed = build_team(cfg, shape, seed=3)
-    cfg.model.action_mean = "free"
+    assert cfg.model.action_mean == "free"  # the default
     free = build_team(cfg, shape, seed=3)
+    cfg.model.action_mean = "box"
+    boxed = build_team(cfg, shape, seed=3)
     obs, rc = torch.randn(4, 1, 2), torch.zeros(4, 1, boxed.specs[0].rc_dim)
     raw, _ = free.logits(obs * 10, rc)
     means, _ = boxed.logits(obs * 10, rc)
     assert (raw.abs() > 1).any() and (means.abs() <= 1).all()  # the free mean leaves the Box, the boxed one cannot
     torch.testing.assert_close(means, 2 * torch.sigmoid(raw) - 1)
+    # and the whole loss through a boxed mean still has the exact gradient (finite differences)
+    team, ch = box_team(cfg)
+    ro = box_rollout(cfg)
+    team.zero_grad()
+    a3c2_loss(team, ch, ro, cfg.train).total.backward()
+    weight = next(iter(team.groups.values())).actor._linears[-1].weight
+    old_value = weight.data[0, 0].item()
+    losses = []
+    for step in (1e-6, -1e-6):
+        weight.data[0, 0] = old_value + step
+        losses.append(float(a3c2_loss(team, ch, ro, cfg.train).total.detach()))
+    weight.data[0, 0] = old_value
+    assert weight.grad[0, 0].item() == pytest.approx((losses[0] - losses[1]) / 2e-6, rel=1e-4, abs=1e-8)
 
 
 # --------------------------------------------------------------------------- the env side

@@ -14,7 +14,6 @@ TABLE1 = {
     "hidden-reward": (0.95, 1e-4, 3, 20, 2), "traffic": (0.1, 1e-4, 3, 1, 2),
     "pursuit": (0.95, 5e-5, 12, 10, 6), "navigation": (0.95, 1e-4, 3, 20, 4),
     "mpe-spread": (0.001, 1e-4, 3, 10, 8), "mpe-spread-local": (0.001, 1e-4, 3, 10, 8),  # spread's row again
-    "mpe-spread-continuous": (0.001, 1e-4, 3, 10, 8),  # spread's row, mpe2's continuous actions
     "mpe-speaker-listener": (0.001, 1e-4, 3, 10, 8),
     "mpe-reference": (0.001, 1e-4, 3, 10, 8), "mpe-tag": (0.95, 1e-4, 12, 10, 8),
     "mpe-tag-duel": (0.95, 1e-4, 12, 10, 8),  # Tag's row again: the self-play stage of its learned prey

@@ -68,10 +68,11 @@ class GroupSpec:
 
 
 class BoxSquash(nn.Module):
-    """A Gaussian's mean inside its Box: low + (high - low) * sigmoid(x) where both bounds are
-    finite, x itself elsewhere. Outside the Box every sample would clip to one bound, so the
-    reward would no longer depend on the mean and the policy would stop exploring (mpe2's
-    continuous spread: every agent learned to stand still, all five move weights below 0)."""
+    """A Gaussian's mean inside its Box (``--action-mean box``): low + (high - low) * sigmoid(x)
+    where both bounds are finite, x itself elsewhere. Outside the Box every sample clips to one
+    bound and the reward no longer depends on the mean (mpe2's continuous spread with a free mean:
+    every agent learned to stand still). Boxed, the same spread ends at one constant move instead
+    (docs/RESULTS.md, "Continuous actions"), so it is an option, not the default."""
 
     def __init__(self, low, high):
         super().__init__()

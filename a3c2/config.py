@@ -120,10 +120,10 @@ class ModelConfig:
     action_log_std: float = -0.5
     """Box (continuous) actions only: the initial log standard deviation of the Gaussian policy
     head, one learned value per action entry (-0.5: a standard deviation of 0.61)"""
-    action_mean: Literal["free", "box"] = "free"
-    """Box actions only: the Gaussian's mean as the head outputs it (free), or squashed into the
-    Box's bounds (box: low + (high - low) * sigmoid, where both bounds are finite), so that it
-    cannot leave the Box, where every sample clips to one bound"""
+    action_squash: Literal["clip", "sigmoid"] = "clip"
+    """Box actions only: how a Gaussian sample u reaches the env: clipped into the Box (clip), or
+    low + (high - low) * sigmoid(u) where both bounds are finite (sigmoid: no sample piles up on a
+    bound); either way the loss takes u's log-probability, exact since the map has no parameter"""
 
 
 @dataclass

@@ -32,6 +32,7 @@ class AgentPolicy:
     nets: GroupNets  # without its critic
     gru_size: int
     box: BoxActions | None = None  # the agent's Box actions (a Gaussian head), None where Discrete
+    action_squash: str = "clip"  # how its Gaussian sample reaches the env (ModelConfig.action_squash)
 
     @property
     def continuous(self) -> bool:
@@ -67,7 +68,7 @@ def policy_from_params(cfg: Config, shape: EnvShape, agent: int, params: dict) -
         for name, p in nets.named_parameters():
             p.copy_(torch.from_numpy(np.array(acting[name], np.float32)))
     nets.eval()
-    return AgentPolicy(spec, nets, nets.gru_size, box)
+    return AgentPolicy(spec, nets, nets.gru_size, box, cfg.model.action_squash)
 
 
 def load_agent_policy(path: Path, cfg: Config, shape: EnvShape, agent: int) -> AgentPolicy:

@@ -59,6 +59,22 @@ def clip_team_actions(actions: np.ndarray, boxes) -> np.ndarray:
     return np.clip(actions, low, high).astype(np.float32)
 
 
+def squash_team_actions(actions: np.ndarray, boxes) -> np.ndarray:
+    """[..., J, A] float samples u as low + (high - low) * sigmoid(u) where both bounds are finite,
+    clipped elsewhere (float32; a sigmoid that rounds to 0 or 1 lands on the bound, inside the Box)."""
+    low, high = team_bounds(boxes, actions.shape[-1])
+    bounded = np.isfinite(low) & np.isfinite(high)
+    width = np.where(bounded, high - low, 0.0)
+    sigmoid = 0.5 * (1.0 + np.tanh(0.5 * actions.astype(np.float64)))  # no overflow for large |u|
+    squashed = np.where(bounded, np.where(bounded, low, 0.0) + width * sigmoid, actions)
+    return np.clip(squashed, low, high).astype(np.float32)
+
+
+def to_env_actions(actions: np.ndarray, boxes, squash: str = "clip") -> np.ndarray:
+    """A continuous team's samples as the env takes them (``ModelConfig.action_squash``)."""
+    return squash_team_actions(actions, boxes) if squash == "sigmoid" else clip_team_actions(actions, boxes)
+
+
 def check_box_actions(env_name: str, actions: np.ndarray, boxes, alive: np.ndarray, agent_names) -> None:
     """Raise ValueError naming the agent if a live agent's action is not finite or outside its Box.
 

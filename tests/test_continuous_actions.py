@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 import envs
 from a3c2 import api
+from a3c2.algo.acting import act_step
 from a3c2.algo.build_team import build_team
 from a3c2.algo.channel import Channel
 from a3c2.algo.env_shape import EnvShape
@@ -23,13 +24,12 @@ from a3c2.net.gaussian_head import (
     log_std_caps,
     sample_gaussian,
 )
-from a3c2.net.networks import BoxSquash
 from a3c2.tools.evaluation import evaluate
 from a3c2.wire.codec import WireError
 from deploy.messages import Action, decode_from_agent, encode_action
 from deploy.serial import run_serial
 from deploy.team_layout import team_layout
-from envs.box_actions import BoxActions, check_box_actions, clip_team_actions
+from envs.box_actions import BoxActions, check_box_actions, clip_team_actions, squash_team_actions, to_env_actions
 from envs.random_policy import random_policy
 from tests.algo_fixtures import sized_shape, tiny_config, tiny_rollout
 from tests.test_comm_gradient import finite_difference_check
@@ -153,35 +153,29 @@ def test_a_box_group_starts_at_the_configured_log_std_and_caps_it_by_its_agents_
     assert ((high < 0) & (high > -0.02)).all()
 
 
-def test_the_mean_is_squashed_into_a_bounded_box_and_free_where_asked_or_unbounded():
-    squash = BoxSquash((0.0, -2.0, -math.inf), (1.0, 2.0, math.inf))
-    x = torch.tensor([[0.0, math.log(3.0), 7.5], [-50.0, 50.0, -7.5]])
-    # low + (high - low) * sigmoid(x): sigmoid(log 3) = 3/4; the unbounded entry is left as it is
-    assert squash(x).flatten().tolist() == pytest.approx([0.5, -2.0 + 4 * 0.75, 7.5, 0.0, 2.0, -7.5], abs=1e-6)
-    shape = sized_shape(1, (2,), (2,), continuous=True)  # a Box [-1, 1]^2
+def test_sigmoid_squash_maps_samples_into_bounded_boxes_and_clips_elsewhere():
+    boxes = [BoxActions((0.0, -2.0, -math.inf), (1.0, 2.0, math.inf), (3,))]
+    u = np.array([[[0.0, math.log(3.0), 7.5]], [[-800.0, 800.0, -7.5]]], np.float32)  # [B=2, J=1, A=3]
+    # low + (high - low) * sigmoid(u): sigmoid(log 3) = 3/4; the unbounded entry is left as it is
+    assert squash_team_actions(u, boxes).ravel().tolist() == pytest.approx([0.5, 1.0, 7.5, 0.0, 2.0, -7.5], abs=1e-6)
+    assert to_env_actions(u, boxes, "clip").ravel().tolist() == pytest.approx([0.0, 1.0986, 7.5, 0.0, 2.0, -7.5],
+                                                                              abs=1e-4)
+    assert log_std_caps((0.0, -2.0), (1.0, 2.0), "sigmoid") == (math.log(2.0), math.log(2.0))
+
+
+def test_a_sigmoid_team_acts_in_its_box_and_its_greedy_action_is_the_squashed_mean():
     cfg = tiny_config()
-    assert cfg.model.action_mean == "free"  # the default
-    free = build_team(cfg, shape, seed=3)
-    cfg.model.action_mean = "box"
-    boxed = build_team(cfg, shape, seed=3)
-    obs, rc = torch.randn(4, 1, 2), torch.zeros(4, 1, boxed.specs[0].rc_dim)
-    raw, _ = free.logits(obs * 10, rc)
-    means, _ = boxed.logits(obs * 10, rc)
-    assert (raw.abs() > 1).any() and (means.abs() <= 1).all()  # the free mean leaves the Box, the boxed one cannot
-    torch.testing.assert_close(means, 2 * torch.sigmoid(raw) - 1)
-    # and the whole loss through a boxed mean still has the exact gradient (finite differences)
-    team, ch = box_team(cfg)
-    ro = box_rollout(cfg)
-    team.zero_grad()
-    a3c2_loss(team, ch, ro, cfg.train).total.backward()
-    weight = next(iter(team.groups.values())).actor._linears[-1].weight
-    old_value = weight.data[0, 0].item()
-    losses = []
-    for step in (1e-6, -1e-6):
-        weight.data[0, 0] = old_value + step
-        losses.append(float(a3c2_loss(team, ch, ro, cfg.train).total.detach()))
-    weight.data[0, 0] = old_value
-    assert weight.grad[0, 0].item() == pytest.approx((losses[0] - losses[1]) / 2e-6, rel=1e-4, abs=1e-8)
+    cfg.model.action_squash = "sigmoid"
+    shape = sized_shape(1, (2,), (2,), continuous=True)  # a Box [-1, 1]^2
+    team = build_team(cfg, shape, seed=3)
+    obs = torch.randn(4, 1, 2) * 10
+    rc = torch.zeros(4, 1, team.specs[0].rc_dim)
+    means, _ = team.logits(obs, rc)
+    alive = np.ones((4, 1), bool)
+    greedy = act_step(team, obs, rc, None, alive, alive, torch.Generator(), True, shape.action_boxes)
+    np.testing.assert_allclose(greedy.env_actions, (2 * torch.sigmoid(means) - 1).detach().numpy(), atol=1e-6)
+    sampled = act_step(team, obs, rc, None, alive, alive, torch.Generator().manual_seed(0), False, shape.action_boxes)
+    assert (np.abs(sampled.env_actions) <= 1).all() and not np.allclose(sampled.actions, sampled.env_actions)
 
 
 # --------------------------------------------------------------------------- the env side

@@ -15,13 +15,13 @@ import numpy as np
 import torch
 
 from a3c2.net.gaussian_head import sample_gaussian
-from envs.box_actions import clip_team_actions
+from envs.box_actions import to_env_actions
 
 
 @dataclass
 class Acted:
     actions: np.ndarray  # [..., J] int64, or a Box team's [..., J, A] float32 as drawn (unclipped); 0 where absent
-    env_actions: np.ndarray  # what the env gets: ``actions``, a Box team's clipped into each agent's Box
+    env_actions: np.ndarray  # what the env gets: ``actions``, a Box team's clipped (or squashed) into its Box
     messages: torch.Tensor  # [..., J, message_dim]: what each agent sends at this step
     hidden: torch.Tensor | None  # [..., J, H]: the GRU state after this step; None without a GRU
 
@@ -60,12 +60,12 @@ def act_step(nets, obs: torch.Tensor, rc: torch.Tensor, hidden: torch.Tensor | N
     the GRU state after their previous step and ``keep`` [..., J] who carries it (``carried``);
     ``alive`` [..., J] who acts (the others' actions are 0); ``boxes`` each agent's Box
     (``envs.box_actions``) where the team is continuous. Sampled with ``generator`` (one draw a
-    step), or greedy: the most likely action, a Box team's mean clipped into its Box."""
+    step), or greedy: the most likely action, a Box team's mean clipped (or squashed) into its Box."""
     messages = nets.messages(obs)
     head, hidden = nets.logits(obs, rc, carried(hidden, keep))
     actions = team_actions(nets, head, generator, greedy).numpy()
     actions = np.where(alive[..., None] if nets.continuous else alive, actions, 0)
-    # The record keeps the unclipped draw (its log-probability is the policy's); clipping is the
+    # The record keeps the raw draw (its log-probability is the policy's); clipping or squashing is the
     # env's side (a3c2/net/gaussian_head.py).
-    env_actions = clip_team_actions(actions, boxes) if nets.continuous else actions
+    env_actions = to_env_actions(actions, boxes, nets.action_squash) if nets.continuous else actions
     return Acted(actions, env_actions, messages, hidden)

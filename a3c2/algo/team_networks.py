@@ -30,8 +30,7 @@ def group_specs(cfg: Config, shape: EnvShape) -> list[GroupSpec]:
         n_actions, is_box = acts.pop()
         specs.append(GroupSpec(
             name=key, agents=members, obs_dim=obs_dim, num_actions=n_actions, continuous=is_box,
-            log_std_caps=group_log_std_caps(shape, members) if is_box else (),
-            **(group_mean_box(shape, members) if is_box and cfg.model.action_mean == "box" else {}),
+            log_std_caps=group_log_std_caps(shape, members, cfg.model.action_squash) if is_box else (),
             critic_dim=shape.state_dim if cfg.model.centralized_critic else obs_dim,
             rc_dim=rc_dim(cfg.channel, n, cc, shape.graph_roles),
             message_dim=message_dim(cfg.channel, n, cc),
@@ -39,17 +38,10 @@ def group_specs(cfg: Config, shape: EnvShape) -> list[GroupSpec]:
     return specs
 
 
-def group_log_std_caps(shape: EnvShape, members) -> tuple[float, ...]:
+def group_log_std_caps(shape: EnvShape, members, squash: str = "clip") -> tuple[float, ...]:
     """A Box group's log std caps: the tightest of its agents' Boxes, value by value."""
-    caps = [log_std_caps(shape.action_boxes[j].low, shape.action_boxes[j].high) for j in members]
+    caps = [log_std_caps(shape.action_boxes[j].low, shape.action_boxes[j].high, squash) for j in members]
     return tuple(min(values) for values in zip(*caps))
-
-
-def group_mean_box(shape: EnvShape, members) -> dict:
-    """A Box group's bounds for its squashed mean: the tightest of its agents' Boxes."""
-    boxes = [shape.action_boxes[j] for j in members]
-    return {"action_low": tuple(max(values) for values in zip(*(b.low for b in boxes))),
-            "action_high": tuple(min(values) for values in zip(*(b.high for b in boxes)))}
 
 
 # Logit of the actions a group does not have (a speaker with one action beside a listener with
@@ -74,6 +66,7 @@ class Team(torch.nn.Module):
         if len({s.continuous for s in specs}) > 1:
             raise ValueError("a team's agents must all act in Box spaces or all in Discrete ones (envs/imported.py)")
         self.continuous = specs[0].continuous  # a Gaussian head (a3c2/net/gaussian_head.py): float actions
+        self.action_squash = cfg.model.action_squash  # how a sample reaches the env (envs/box_actions.py)
         self.message_dim = specs[0].message_dim
         self.gru_size = next(iter(self.groups.values())).gru_size
         self.single = len(specs) == 1

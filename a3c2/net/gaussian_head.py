@@ -19,12 +19,17 @@ import torch
 LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
 
 
-def log_std_caps(low, high) -> tuple[float, ...]:
-    """Each action value's largest log standard deviation: log of half its Box's width (inf where
-    the Box is unbounded). A wider Gaussian puts its mass at the clipped bounds, where the reward
-    no longer depends on the width, so an entropy bonus alone would widen it without end (mpe-spread
-    with the preset's weight of 0.1 reached a standard deviation of e^7 on a [0, 1] Box)."""
-    return tuple(math.log((h - lo) / 2) if math.isfinite(h - lo) else math.inf for lo, h in zip(low, high))
+def log_std_caps(low, high, squash: str = "clip") -> tuple[float, ...]:
+    """Each action value's largest log standard deviation (inf where the Box is unbounded).
+
+    Clipped samples: log of half the Box's width. A wider Gaussian puts its mass at the clipped
+    bounds, where the reward no longer depends on the width, so an entropy bonus alone would widen
+    it without end (mpe-spread with an entropy weight of 0.1 reached a standard deviation of e^7
+    on a [0, 1] Box). Sigmoid-squashed samples: log 2, a sigmoid's input beyond which the samples
+    pile up near the two bounds."""
+    half = math.log(2.0) if squash == "sigmoid" else None
+    return tuple((half if half is not None else math.log((h - lo) / 2)) if math.isfinite(h - lo) else math.inf
+                 for lo, h in zip(low, high))
 
 
 def capped_log_std(raw: torch.Tensor, cap: torch.Tensor) -> torch.Tensor:

@@ -62,29 +62,6 @@ class GroupSpec:
     continuous: bool = False  # a Gaussian head (Box actions: a3c2/net/gaussian_head.py), else a softmax
     # A Gaussian head's largest log std per action value (gaussian_head.log_std_caps); () none
     log_std_caps: tuple[float, ...] = ()
-    # A Gaussian head's Box, value by value, where its mean is squashed into it (() : a free mean)
-    action_low: tuple[float, ...] = ()
-    action_high: tuple[float, ...] = ()
-
-
-class BoxSquash(nn.Module):
-    """A Gaussian's mean inside its Box (``--action-mean box``): low + (high - low) * sigmoid(x)
-    where both bounds are finite, x itself elsewhere. Outside the Box every sample clips to one
-    bound and the reward no longer depends on the mean (mpe2's continuous spread with a free mean:
-    every agent learned to stand still). Boxed, the same spread ends at one constant move instead
-    (docs/RESULTS.md, "Continuous actions"), so it is an option, not the default."""
-
-    def __init__(self, low, high):
-        super().__init__()
-        low, high = torch.tensor(low, dtype=torch.float32), torch.tensor(high, dtype=torch.float32)
-        finite = torch.isfinite(low) & torch.isfinite(high)
-        self.register_buffer("finite", finite, persistent=False)
-        self.register_buffer("low", torch.where(finite, low, torch.zeros_like(low)), persistent=False)
-        self.register_buffer("width", torch.where(finite, high - low, torch.ones_like(low)), persistent=False)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        low, width = self.low.to(x.dtype), self.width.to(x.dtype)
-        return torch.where(self.finite, low + width * torch.sigmoid(x), x)
 
 
 class GroupNets(nn.Module):
@@ -103,7 +80,6 @@ class GroupNets(nn.Module):
             self.actor_head = glorot_mlp([h2, spec.num_actions])
         else:
             self.actor = glorot_mlp([spec.obs_dim + spec.rc_dim, h1, h2, spec.num_actions])
-        self.mean_box = None
         if spec.continuous:
             # The head's outputs are the Gaussian's mean; its log standard deviation is one learned
             # value per action entry, not a function of the observation (as A3C's continuous runs and
@@ -115,7 +91,6 @@ class GroupNets(nn.Module):
             self.register_buffer("log_std_cap", torch.tensor(caps, dtype=torch.float32), persistent=False)
             start = [uncapped_log_std(float(action_log_std), cap) for cap in caps]
             self.actor_log_std = nn.Parameter(torch.tensor(start, dtype=torch.float32))
-            self.mean_box = BoxSquash(spec.action_low, spec.action_high) if spec.action_low else None
         if rc_weights == "zero":
             first = (self.actor_body if actor_gru else self.actor)._linears[0]
             with torch.no_grad():
@@ -138,16 +113,12 @@ class GroupNets(nn.Module):
         when the actor has one)."""
         x = torch.cat([obs, rc], dim=-1) if rc.shape[-1] else obs
         if not self.actor_gru:
-            return self._head(self.actor(x)), None
+            return self.actor(x), None
         z = torch.relu(self.actor_body(x))
         shape = z.shape[:-1]
         h = self.actor_gru_cell(z.reshape(-1, z.shape[-1]), hidden.reshape(-1, self.gru_size))
         h = h.reshape(*shape, self.gru_size)
-        return self._head(self.actor_head(h)), h
-
-    def _head(self, out: torch.Tensor) -> torch.Tensor:
-        """Logits as they are; a Gaussian's mean squashed into its Box where it is (``mean_box``)."""
-        return self.mean_box(out) if self.mean_box is not None else out
+        return self.actor_head(h), h
 
     def log_std(self) -> torch.Tensor:
         """A Gaussian head's log standard deviations [num_actions], soft-capped (gaussian_head.py)."""

@@ -12,18 +12,11 @@ Every test file is in ``TIERS``; a new one must be added there (collection fails
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 import subprocess
 from pathlib import Path
 
-# One torch thread for the suite and the processes it starts (they inherit the environment): the
-# tests' tensors are tiny, and torch's second thread spins against whatever else holds the other
-# core (a server or worker the test started, or any other job), which made a finite-difference
-# test 5x slower on a busy machine. Set before torch is first imported.
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-
-import pytest  # noqa: E402
+import pytest
 
 from tests.cli_process import Processes
 from tests.netns_hosts import NamespaceError, Network, why_unavailable

@@ -242,7 +242,7 @@ def bounds(preset: str, episodes: int, out: Path) -> dict:
         return json.loads(cache.read_text())
     from a3c2.cli import main as cli
 
-    if "bounds" not in cli.commands:
+    if "bounds" not in cli.list_commands(None):  # the group loads its commands lazily: .commands is empty
         say("a3c2 bounds is not available here: no random/oracle bounds")
         return {}
     try:

@@ -11,6 +11,7 @@ Every test file is in ``TIERS``; a new one must be added there (collection fails
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import shutil
 import subprocess
@@ -117,13 +118,17 @@ def trained_run():
     def trained(preset: str, overrides: dict) -> Path:
         cfg = config_from_preset(preset, overrides).check()
         run_dir = TRAINED_CACHE / f"{preset}-{source_digest(cfg.to_json())}"
-        if not (run_dir / "checkpoint" / "meta.json").is_file():
-            building = run_dir.with_name(run_dir.name + ".part")  # a killed session leaves no half a cache
-            shutil.rmtree(building, ignore_errors=True)
-            prepare_run_dir(building, cfg)
-            run_in_process(cfg, building, progress=False)
-            shutil.rmtree(run_dir, ignore_errors=True)
-            building.rename(run_dir)
+        TRAINED_CACHE.mkdir(exist_ok=True)
+        # pytest-xdist's workers each hold this session fixture: one trains, the others wait for it
+        with open(run_dir.with_name(run_dir.name + ".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not (run_dir / "checkpoint" / "meta.json").is_file():
+                building = run_dir.with_name(run_dir.name + ".part")  # a killed session leaves no half a cache
+                shutil.rmtree(building, ignore_errors=True)
+                prepare_run_dir(building, cfg)
+                run_in_process(cfg, building, progress=False)
+                shutil.rmtree(run_dir, ignore_errors=True)
+                building.rename(run_dir)
         return run_dir
 
     return trained

@@ -9,7 +9,6 @@ at episode starts, the GRU state and dynamic teams (traffic) in one comparison.
 
 import dataclasses
 import math
-import os
 
 import numpy as np
 import pytest
@@ -94,7 +93,7 @@ def msg_body(agent="agent_0", content=None, **kw):
 
 
 @pytest.mark.parametrize("payload", [
-    os.urandom(64),
+    np.random.default_rng(64).bytes(64),  # fixed bytes: pytest-xdist's processes must collect the same ids
     b"",
     encode_message("deploy_msg", RUN, msg_body(content=np.zeros(3, np.float32))),  # wrong shape
     encode_message("deploy_msg", RUN, msg_body(content=np.full(20, np.nan, np.float32))),

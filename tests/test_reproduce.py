@@ -41,12 +41,10 @@ def test_fig10_table_holds_the_measured_numbers(tmp_path):
         assert row["sampled_metric"]["mean"] == sampled["env/found"]
         assert (f"| CC={cc} | 1 | {measured['return_mean']:.2f} | {measured['env/found']:.2f} "
                 f"| {sampled['return_mean']:.2f} | {sampled['env/found']:.2f} |") in md
-    from a3c2.cli import main as cli
-
-    if "bounds" in cli.commands:  # `a3c2 bounds` where it exists: every policy, in the table and the figure
-        assert set(table["bounds"]) == {"random", "scripted", "oracle"}
-        assert table["plot_lines"] == {name: b["return_mean"] for name, b in table["bounds"].items()}
-        assert f"| random policy | – | {table['bounds']['random']['return_mean']:.2f} |" in md
+    # `a3c2 bounds`: every policy, in the table and the figure
+    assert set(table["bounds"]) == {"random", "scripted", "oracle"}
+    assert table["plot_lines"] == {name: b["return_mean"] for name, b in table["bounds"].items()}
+    assert f"| random policy | – | {table['bounds']['random']['return_mean']:.2f} |" in md
     # Resumable: a run whose directory holds its eval json is not trained again.
     spec = reproduce.run_specs(reproduce.parse_args(
         ["fig10", "--seeds", "1", "--max-steps", "5000", "--out", str(tmp_path), "--in-process"]),

@@ -34,6 +34,10 @@ class EvadeNearestPredator:
         self.edge = edge
         self.coast = coast
 
+    def __repr__(self) -> str:  # stable across processes (test ids, logs), unlike the default's address
+        return (f"EvadeNearestPredator(num_obstacle_slots={(self.first - 4) // 2}, num_predator_slots={self.slots}, "
+                f"edge={self.edge}, coast={self.coast})")
+
     def __call__(self, obs: np.ndarray) -> int:
         obs = np.asarray(obs, np.float64)
         vel, pos = obs[0:2], obs[2:4]

@@ -121,9 +121,15 @@ class ModelConfig:
     """Box (continuous) actions only: the initial log standard deviation of the Gaussian policy
     head, one learned value per action entry (-0.5: a standard deviation of 0.61)"""
     action_squash: Literal["clip", "sigmoid"] = "clip"
-    """Box actions only: how a Gaussian sample u reaches the env: clipped into the Box (clip), or
-    low + (high - low) * sigmoid(u) where both bounds are finite (sigmoid: no sample piles up on a
-    bound); either way the loss takes u's log-probability, exact since the map has no parameter"""
+    """Box actions with the Gaussian head only: how a Gaussian sample u reaches the env: clipped
+    into the Box (clip), or low + (high - low) * sigmoid(u) where both bounds are finite (sigmoid: no
+    sample piles up on a bound); either way the loss takes u's log-probability, exact since the map
+    has no parameter. The kumaraswamy head draws in [0, 1] and scales into the Box itself"""
+    action_dist: Literal["gaussian", "kumaraswamy"] = "gaussian"
+    """Box actions only: the policy head's distribution per action value: gaussian (a learned
+    state-independent std, the sample clipped or squashed into the Box), or kumaraswamy (a
+    Beta-like distribution on [0, 1] with both concentrations functions of the observation, the
+    sample x scaled to low + (high - low) * x; every bound must be finite)"""
 
 
 @dataclass
@@ -265,6 +271,9 @@ class Config:
                 raise ConfigError(f"--{name.replace('_', '-')} must be a probability in [0, 1], got {p}")
         if c.noise < 0:
             raise ConfigError(f"--noise must be >= 0, got {c.noise}")
+        if m.action_dist == "kumaraswamy" and m.action_squash != "clip":
+            raise ConfigError(f"--action-squash {m.action_squash} maps a Gaussian sample into the Box; "
+                              "--action-dist kumaraswamy draws in [0, 1] and scales itself: give one of them")
         if c.per_receiver and c.receive != "slots":
             raise ConfigError("per-receiver messages need receive=slots")
         if c.receive == "roles" and c.topology != "local":

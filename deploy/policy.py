@@ -31,12 +31,17 @@ class AgentPolicy:
     spec: GroupSpec
     nets: GroupNets  # without its critic
     gru_size: int
-    box: BoxActions | None = None  # the agent's Box actions (a Gaussian head), None where Discrete
+    box: BoxActions | None = None  # the agent's Box actions (a Gaussian or Kumaraswamy head), None where Discrete
     action_squash: str = "clip"  # how its Gaussian sample reaches the env (ModelConfig.action_squash)
 
     @property
     def continuous(self) -> bool:
         return self.box is not None
+
+    @property
+    def action_dist(self) -> str:
+        """Its Box head's distribution, as its group's (GroupSpec.action_dist)."""
+        return self.spec.action_dist
 
     @torch.no_grad()
     def messages(self, obs: torch.Tensor) -> torch.Tensor:

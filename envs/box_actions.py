@@ -70,6 +70,26 @@ def squash_team_actions(actions: np.ndarray, boxes) -> np.ndarray:
     return np.clip(squashed, low, high).astype(np.float32)
 
 
+def scale_unit_actions(actions: np.ndarray, boxes) -> np.ndarray:
+    """[..., J, A] samples x in [0, 1] (a Kumaraswamy head's) as low + (high - low) * x, float32,
+    clipped into the Box against rounding. Padding entries are left as they are; every real entry
+    has finite bounds (``unbounded_box_entry`` is refused before a team is built)."""
+    low, high = team_bounds(boxes, actions.shape[-1])
+    bounded = np.isfinite(low) & np.isfinite(high)
+    scaled = np.where(bounded, np.where(bounded, low, 0.0) + np.where(bounded, high - low, 0.0) * actions, actions)
+    return np.clip(scaled, low, high).astype(np.float32)
+
+
+def unbounded_box_entry(boxes) -> tuple[int, int] | None:
+    """(agent, value) of the first Box entry with an infinite bound, None where every bound is finite."""
+    for j, box in enumerate(boxes):
+        if box is not None:
+            for i, (lo, h) in enumerate(zip(box.low, box.high)):
+                if not np.isfinite(lo) or not np.isfinite(h):
+                    return j, i
+    return None
+
+
 def to_env_actions(actions: np.ndarray, boxes, squash: str = "clip") -> np.ndarray:
     """A continuous team's samples as the env takes them (``ModelConfig.action_squash``)."""
     return squash_team_actions(actions, boxes) if squash == "sigmoid" else clip_team_actions(actions, boxes)

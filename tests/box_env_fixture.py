@@ -6,7 +6,8 @@ reward each step: minus the mean squared error of the two guesses (``shared_rewa
 in the return). A message sent at step t arrives at t + 1, so from step 1 on a team that talks can
 be exact; a silent team's best is to act 0 (an expected error of 1/3 a step), a uniformly random one
 errs 2/3 a step. Over ``length`` steps: random about -0.67 x length, silent -0.33 x length, a
-perfect talking team -0.33 (its step 0 only).
+perfect talking team -0.33 (its step 0 only). ``unbounded``: the actions are in all of R^2 instead
+(the bounds a Kumaraswamy head needs are missing).
 """
 
 from __future__ import annotations
@@ -25,8 +26,9 @@ class Echo(ParallelEnv):
     metadata = {"render_modes": [], "name": "echo"}
     shared_reward = True
 
-    def __init__(self, length: int = 5):
+    def __init__(self, length: int = 5, unbounded: bool = False):
         self.length = length
+        self.bound = np.inf if unbounded else 1.0
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         self.rng = np.random.default_rng()
@@ -39,7 +41,7 @@ class Echo(ParallelEnv):
 
     @functools.lru_cache(maxsize=None)
     def action_space(self, agent):
-        return spaces.Box(-1.0, 1.0, (DIM,), np.float32)
+        return spaces.Box(-self.bound, self.bound, (DIM,), np.float32)
 
     def reset(self, seed=None, options=None):
         if seed is not None:

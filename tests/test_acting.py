@@ -1,6 +1,6 @@
 """One acting step for all who act (a3c2/algo/acting.py): training's rollout, the Python API's
 TeamPolicy and a deployed agent's core give the same actions and messages on the same inputs,
-greedy and sampled, with and without the GRU, for Discrete and Box actions."""
+greedy and sampled, with and without the GRU, for Discrete and Box actions (both Box heads)."""
 
 from __future__ import annotations
 
@@ -10,11 +10,13 @@ import torch
 
 import envs
 from a3c2 import api
-from a3c2.algo.build_team import build_team
+from a3c2.algo.build_team import build_channel, build_team
 from a3c2.algo.credit_teams import hearing_mask
 from a3c2.algo.env_shape import EnvShape
+from a3c2.algo.loss import policy_logits
 from a3c2.algo.rollout import RolloutCollector
 from a3c2.algo.seeding import stream_seed
+from a3c2.net.kumaraswamy_head import concentrations, kumaraswamy_median, kumaraswamy_quantile
 from a3c2.tools.live_policy import TeamPolicy
 from deploy.agent_core import AgentCore
 from deploy.messages import (
@@ -44,6 +46,9 @@ CASES = {
     "traffic-gru": (dict(preset="traffic", actor_gru=True), 8),  # local topology, roles, cars entering
     "box": (dict(env=ECHO, env_kwargs={"length": 12}, comm_channels=4), 10),
     "box-gru": (dict(env=ECHO, env_kwargs={"length": 12}, comm_channels=4, actor_gru=True), 10),
+    "box-kumaraswamy": (dict(env=ECHO, env_kwargs={"length": 12}, comm_channels=4, action_dist="kumaraswamy"), 10),
+    "box-kumaraswamy-gru": (dict(env=ECHO, env_kwargs={"length": 12}, comm_channels=4, action_dist="kumaraswamy",
+                                 actor_gru=True), 10),
 }
 
 
@@ -167,7 +172,8 @@ def test_greedy_training_python_api_and_a_deployed_agent_act_alike(case):
         assert ro.hidden0 is not None and float(ro.keep_hidden[1:].sum()) > 0  # the carry was used
 
 
-@pytest.mark.parametrize("case", ["discrete", "discrete-gru", "traffic-gru", "box-gru"])
+@pytest.mark.parametrize("case", ["discrete", "discrete-gru", "traffic-gru", "box-gru", "box-kumaraswamy",
+                                  "box-kumaraswamy-gru"])
 def test_sampled_training_and_the_python_api_draw_alike_through_a_lossy_channel(case):
     """Same seed, same draws: the collector and TeamPolicy take the torch generator's samples and the
     channel's loss, noise and jumble draws in one order."""
@@ -199,6 +205,29 @@ def test_a_deployed_box_agent_samples_the_teams_gaussian_with_its_own_generator(
             np.testing.assert_allclose(deployed[t][j][0], expected[t][j], rtol=1e-5, atol=1e-6)
     assert np.abs(np.stack([deployed[t][j][0] - means[t, j].numpy() for t in range(steps)
                             for j in range(2)])).max() > 0.1
+
+
+@pytest.mark.parametrize("case", ["box-kumaraswamy", "box-kumaraswamy-gru"])
+def test_a_deployed_kumaraswamy_agent_draws_the_teams_quantile_with_its_own_generator(case):
+    """As above for the Kumaraswamy head: each deployed agent's action is low + (high - low) times
+    the inverse CDF, at the team's concentrations, of the next uniform draws of the agent's own
+    generator. The concentrations are the loss's, recomputed from the greedy rollout's record, whose
+    actions are their medians."""
+    cfg, shape, team, steps = setup(case)
+    _, ro = rollout_steps(cfg, team, steps, greedy=True)
+    with torch.no_grad():
+        a, b = concentrations(policy_logits(team, build_channel(cfg, shape), ro)[:, 0])  # [T, J, A]
+    np.testing.assert_allclose(ro.actions[:, 0].numpy(), kumaraswamy_median(a, b).numpy(), rtol=1e-5, atol=1e-6)
+    gens = [torch.Generator().manual_seed(stream_seed(SEED, j)) for j in range(2)]
+    expected = [{j: (2 * kumaraswamy_quantile(a[t, j], b[t, j], torch.rand((1, 2), generator=gens[j])[0]) - 1).numpy()
+                 for j in range(2)} for t in range(steps)]
+    deployed = deployed_steps(cfg, shape, team, steps, greedy=False)
+    for t in range(steps):
+        for j in range(2):
+            np.testing.assert_allclose(deployed[t][j][0], expected[t][j], rtol=1e-5, atol=1e-5)
+            assert (np.abs(deployed[t][j][0]) < 1).all()
+    medians = 2 * kumaraswamy_median(a, b).numpy() - 1
+    assert np.abs(np.stack([deployed[t][j][0] - medians[t, j] for t in range(steps) for j in range(2)])).max() > 0.1
 
 
 def test_the_graph_helper_turns_both_dict_forms_into_the_array_and_back():

@@ -134,7 +134,7 @@ def test_fault_and_deploy_flags_keep_their_names_and_units(command, args, expect
 def test_choices_are_declared_once_and_used_by_click_and_check():
     declared = {name: allowed for cls in SECTIONS.values() for name, allowed in choices(cls).items()}
     assert set(declared) == {"message", "sharing", "topology", "hear", "receive", "noise_mode", "jumble", "jumble_mode",
-                            "lr_schedule", "rc_weights", "comm_gradient", "action_squash"}
+                            "lr_schedule", "rc_weights", "comm_gradient", "action_squash", "action_dist"}
     params = {p.name: p for p in train.params}
     for section, cls in SECTIONS.items():
         for name, allowed in choices(cls).items():

@@ -1,12 +1,16 @@
 """Box (continuous) actions: the Gaussian head's numbers, the exact communication gradient through
-it, the env side (validation, clipping, random policy), and a Box team that trains, evaluates, acts
-from the Python API and deploys (serial) with float actions."""
+it, the env side (validation, clipping, random policy), and a Box team of either head (Gaussian or
+Kumaraswamy: tests/test_kumaraswamy_head.py has the latter's numbers) that trains, evaluates from its
+checkpoint (the Python API and ``a3c2 eval``), acts from the Python API and deploys (serial) with
+float actions."""
 
+import json
 import math
 
 import numpy as np
 import pytest
 import torch
+from click.testing import CliRunner
 from gymnasium import spaces
 
 import envs
@@ -17,6 +21,7 @@ from a3c2.algo.channel import Channel
 from a3c2.algo.env_shape import EnvShape
 from a3c2.algo.loss import a3c2_loss
 from a3c2.algo.team_networks import Team, group_specs
+from a3c2.cli import main
 from a3c2.net.gaussian_head import (
     capped_log_std,
     gaussian_entropy,
@@ -24,6 +29,7 @@ from a3c2.net.gaussian_head import (
     log_std_caps,
     sample_gaussian,
 )
+from a3c2.run.directory import load_run
 from a3c2.tools.evaluation import evaluate
 from a3c2.wire.codec import WireError
 from deploy.messages import Action, decode_from_agent, encode_action
@@ -210,11 +216,11 @@ def test_unbounded_box_entries_are_checked_for_finiteness_only():
 # --------------------------------------------------------------------------- end to end
 
 
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
+@pytest.fixture(scope="module", params=["gaussian", "kumaraswamy"])
+def trained(request, tmp_path_factory):
     out = tmp_path_factory.mktemp("box") / "echo"
     cfg = api.make_config(env=ECHO, max_steps=8000, envs_per_worker=16, workers=1, comm_channels=4,
-                          t_max=5, lr=3e-3, gamma=0.9, lr_schedule="constant")
+                          t_max=5, lr=3e-3, gamma=0.9, lr_schedule="constant", action_dist=request.param)
     line = api.train(cfg, out)
     return cfg, out, line
 
@@ -224,6 +230,9 @@ def test_a_box_team_trains_evaluates_and_acts_in_bounds(trained):
     assert line["env_steps"] > 0 and math.isfinite(line["loss/entropy"])
     result = api.evaluate(out, episodes=50)
     assert math.isfinite(result["return_mean"]) and math.isfinite(result["return_std"])
+    # Echo's silent team does at best -1/3 a step, 5 steps an episode: 8000 steps have taught both heads to talk
+    # (seed 0: Gaussian -0.91, Kumaraswamy -0.47 over 200 episodes).
+    assert result["return_mean"] > -5 / 3
     policy = api.load_policy(out, greedy=False, seed=1)
     env = envs.make(ECHO)
     obs, _ = env.reset(seed=2)
@@ -233,6 +242,20 @@ def test_a_box_team_trains_evaluates_and_acts_in_bounds(trained):
         for a in actions.values():
             assert a.dtype == np.float32 and a.shape == (2,) and np.abs(a).max() <= 1.0
         obs, *_ = env.step(actions)
+
+
+def test_a3c2_eval_reads_the_checkpoint_back_with_its_head(trained):
+    cfg, out, _ = trained
+    saved, params, _ = load_run(out)
+    assert saved.model.action_dist == cfg.model.action_dist
+    outputs = 2 * 2 if cfg.model.action_dist == "kumaraswamy" else 2  # two concentrations per value, or a mean
+    (group,) = params.values()  # echo's two agents share one role
+    assert np.shape(group["actor.4.bias"]) == (outputs,)  # the actor's last layer
+    printed = CliRunner().invoke(main, ["eval", str(out), "--episodes", "20", "--seed", "4", "--json"])
+    assert printed.exit_code == 0, printed.output
+    result = json.loads(printed.output)
+    assert result["return_mean"] == pytest.approx(api.evaluate(out, episodes=20, seed=4)["return_mean"], rel=1e-9)
+    assert result["return_mean"] > -5 / 3
 
 
 def test_greedy_python_api_replays_evaluate(trained):

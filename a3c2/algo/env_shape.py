@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import envs
 from a3c2.algo.credit_teams import Teams, resolve_teams
 from a3c2.config import Config, ConfigError
-from envs.box_actions import BoxActions
+from envs.box_actions import BoxActions, unbounded_box_entry
 from envs.vector import ParallelVecEnv
 
 
@@ -63,4 +63,17 @@ class EnvShape:
             raise ConfigError(f"--receive roles needs an environment whose graph names neighbour roles "
                               f"(traffic); {shape.name} names none")
         shape.teams(cfg)  # a --team naming an agent the env lacks is the user's error, found here
+        check_bounded_for_kumaraswamy(cfg, shape)
         return shape
+
+
+def check_bounded_for_kumaraswamy(cfg: Config, shape: EnvShape) -> None:
+    """A ConfigError where ``--action-dist kumaraswamy`` meets a Box with an infinite bound: its
+    sample x in [0, 1] reaches the env as low + (high - low) * x, which needs both bounds."""
+    unbounded = unbounded_box_entry(shape.action_boxes) if cfg.model.action_dist == "kumaraswamy" else None
+    if unbounded is not None:
+        j, i = unbounded
+        box = shape.action_boxes[j]
+        name = shape.agent_names[j] if shape.agent_names else f"agent {j}"
+        raise ConfigError(f"--action-dist kumaraswamy needs a Box with finite bounds; {name}'s action value {i} "
+                          f"is in [{box.low[i]}, {box.high[i]}] (use --action-dist gaussian)")

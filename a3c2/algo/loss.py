@@ -13,6 +13,7 @@ from a3c2.algo.rollout import Rollout
 from a3c2.algo.team_networks import Team
 from a3c2.config import TrainConfig
 from a3c2.net.gaussian_head import gaussian_entropy, gaussian_log_prob
+from a3c2.net.kumaraswamy_head import concentrations, kumaraswamy_entropy, kumaraswamy_log_prob
 
 
 @dataclass
@@ -57,6 +58,14 @@ def gaussian_terms(team: Team, means: torch.Tensor, actions: torch.Tensor) -> tu
     return gaussian_log_prob(means, log_std, actions.to(means.dtype), mask), entropy
 
 
+def kumaraswamy_terms(team: Team, raw: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """A Kumaraswamy team's log-probability of its stored draws in (0, 1) and entropy, each [T, B, J]
+    (both concentrations are the actor's, so the entropy is per step, not one per group)."""
+    a, b = concentrations(raw)
+    mask = team.action_mask()
+    return kumaraswamy_log_prob(a, b, actions.to(a.dtype), mask), kumaraswamy_entropy(a, b, mask)
+
+
 def advantages(ro: Rollout, values: torch.Tensor, cfg: TrainConfig) -> torch.Tensor:
     """R - V [T, B, J], with the gradient of V in it (so its square is the value loss): R the
     n-step return, or with ``gae_lambda`` < 1 the GAE(lambda) advantage plus V detached."""
@@ -73,7 +82,9 @@ def a3c2_loss(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig) -> Lo
     # An agent absent at T (a car not yet entered) has no meaningful V(o_T): its value is unused,
     # since its part has ended or it has no step in this rollout.
     advantage = advantages(ro, values, cfg)
-    if team.continuous:
+    if team.continuous and team.action_dist == "kumaraswamy":
+        taken, entropy = kumaraswamy_terms(team, logits, ro.actions)
+    elif team.continuous:
         taken, entropy = gaussian_terms(team, logits, ro.actions)
     else:
         log_probs = log_softmax(logits)

@@ -15,7 +15,7 @@ from a3c2.net.networks import GroupNets, GroupSpec
 
 def group_specs(cfg: Config, shape: EnvShape) -> list[GroupSpec]:
     """Groups by role (agents of a role share networks) or one per agent, each sized from the
-    env's shape (a Box agent gets a Gaussian head of ``num_actions[j]`` values)."""
+    env's shape (a Box agent gets a head of ``num_actions[j]`` values, of ``cfg.model.action_dist``)."""
     n = shape.num_agents
     keys = [f"agent{j}" for j in range(n)] if cfg.model.sharing == "agent" else list(shape.roles)
     cc = cfg.model.comm_channels
@@ -31,6 +31,7 @@ def group_specs(cfg: Config, shape: EnvShape) -> list[GroupSpec]:
         specs.append(GroupSpec(
             name=key, agents=members, obs_dim=obs_dim, num_actions=n_actions, continuous=is_box,
             log_std_caps=group_log_std_caps(shape, members, cfg.model.action_squash) if is_box else (),
+            action_dist=cfg.model.action_dist,
             critic_dim=shape.state_dim if cfg.model.centralized_critic else obs_dim,
             rc_dim=rc_dim(cfg.channel, n, cc, shape.graph_roles),
             message_dim=message_dim(cfg.channel, n, cc),
@@ -65,8 +66,9 @@ class Team(torch.nn.Module):
         self.max_actions = max(s.num_actions for s in specs)
         if len({s.continuous for s in specs}) > 1:
             raise ValueError("a team's agents must all act in Box spaces or all in Discrete ones (envs/imported.py)")
-        self.continuous = specs[0].continuous  # a Gaussian head (a3c2/net/gaussian_head.py): float actions
-        self.action_squash = cfg.model.action_squash  # how a sample reaches the env (envs/box_actions.py)
+        self.continuous = specs[0].continuous  # a Box head: float actions
+        self.action_dist = specs[0].action_dist  # which Box head (GroupSpec.action_dist)
+        self.action_squash = cfg.model.action_squash  # how a Gaussian sample reaches the env (envs/box_actions.py)
         self.message_dim = specs[0].message_dim
         self.gru_size = next(iter(self.groups.values())).gru_size
         self.single = len(specs) == 1
@@ -90,7 +92,8 @@ class Team(torch.nn.Module):
 
     def logits(self, obs: torch.Tensor, rc: torch.Tensor, hidden: torch.Tensor | None = None):
         """[..., J, D], [..., J, rc] -> logits [..., J, max_actions] (padded with PAD_LOGIT), next hidden.
-        A continuous team's are the Gaussian means instead (padded with 0: see ``action_mask``)."""
+        A continuous team's are the Gaussian means instead, or a Kumaraswamy head's raw concentrations
+        [..., J, 2 * max_actions] (padded with 0: see ``padded_head`` and ``action_mask``)."""
         if self.single:
             s = self.specs[0]
             return self.groups[s.name].logits(obs[..., : s.obs_dim], rc, hidden)
@@ -99,14 +102,22 @@ class Team(torch.nn.Module):
             h = hidden.index_select(-2, idx) if hidden is not None else None
             lg, h2 = self.groups[s.name].logits(obs.index_select(-2, idx)[..., : s.obs_dim],
                                                 rc.index_select(-2, idx), h)
-            if lg.shape[-1] < self.max_actions:
-                pad = 0.0 if self.continuous else PAD_LOGIT
-                lg = torch.nn.functional.pad(lg, (0, self.max_actions - lg.shape[-1]), value=pad)
-            outs.append(lg)
+            outs.append(self.padded_head(lg, s))
             hiddens.append(h2)
         logits = torch.cat(outs, dim=-2).index_select(-2, self._inverse)
         h_next = torch.cat(hiddens, dim=-2).index_select(-2, self._inverse) if hidden is not None else None
         return logits, h_next
+
+    def padded_head(self, head: torch.Tensor, spec: GroupSpec) -> torch.Tensor:
+        """A group's head outputs widened to the team's ``max_actions`` values: logits with
+        PAD_LOGIT, a Box head's with 0; a Kumaraswamy head's raw a's and raw b's each apart, so the
+        team's keep the layout of ``kumaraswamy_head.concentrations``."""
+        missing = self.max_actions - spec.num_actions
+        if missing == 0:
+            return head
+        if spec.kumaraswamy:
+            return torch.nn.functional.pad(head.unflatten(-1, (2, spec.num_actions)), (0, missing)).flatten(-2)
+        return torch.nn.functional.pad(head, (0, missing), value=0.0 if self.continuous else PAD_LOGIT)
 
     def action_log_std(self) -> torch.Tensor:
         """A continuous team's log standard deviations [J, max_actions], each agent's its group's

@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from a3c2.net.gaussian_head import capped_log_std, uncapped_log_std
+from a3c2.net.kumaraswamy_head import START_RAW
 
 
 class MLP(nn.Sequential):
@@ -59,9 +60,21 @@ class GroupSpec:
     critic_dim: int  # obs_dim, or the state size for a centralized critic
     rc_dim: int  # size of the received-communication input
     message_dim: int  # outputs of the communication network (CC, or CC per receiver)
-    continuous: bool = False  # a Gaussian head (Box actions: a3c2/net/gaussian_head.py), else a softmax
+    continuous: bool = False  # a Box head (Gaussian or Kumaraswamy: ``action_dist``), else a softmax
     # A Gaussian head's largest log std per action value (gaussian_head.log_std_caps); () none
     log_std_caps: tuple[float, ...] = ()
+    # A Box head's distribution (ModelConfig.action_dist): gaussian (a3c2/net/gaussian_head.py) or
+    # kumaraswamy (a3c2/net/kumaraswamy_head.py); not looked at where the actions are Discrete.
+    action_dist: str = "gaussian"
+
+    @property
+    def kumaraswamy(self) -> bool:
+        return self.continuous and self.action_dist == "kumaraswamy"
+
+    @property
+    def head_size(self) -> int:
+        """The actor's outputs: num_actions, or a Kumaraswamy head's two concentrations per value."""
+        return 2 * self.num_actions if self.kumaraswamy else self.num_actions
 
 
 class GroupNets(nn.Module):
@@ -77,10 +90,14 @@ class GroupNets(nn.Module):
         if actor_gru:
             self.actor_body = glorot_mlp([spec.obs_dim + spec.rc_dim, h1])
             self.actor_gru_cell = nn.GRUCell(h1, h2)
-            self.actor_head = glorot_mlp([h2, spec.num_actions])
+            self.actor_head = glorot_mlp([h2, spec.head_size])
         else:
-            self.actor = glorot_mlp([spec.obs_dim + spec.rc_dim, h1, h2, spec.num_actions])
-        if spec.continuous:
+            self.actor = glorot_mlp([spec.obs_dim + spec.rc_dim, h1, h2, spec.head_size])
+        if spec.kumaraswamy:
+            # Both concentrations start near 1.5 whatever the observation (kumaraswamy_head.START_RAW).
+            with torch.no_grad():
+                (self.actor_head if actor_gru else self.actor)._linears[-1].bias.fill_(START_RAW)
+        elif spec.continuous:
             # The head's outputs are the Gaussian's mean; its log standard deviation is one learned
             # value per action entry, not a function of the observation (as A3C's continuous runs and
             # PPO do): the entropy then has no sampled term and the exploration cannot collapse on a
@@ -109,8 +126,8 @@ class GroupNets(nn.Module):
         return binary_straight_through(raw) if self.message == "binary" else torch.tanh(raw)
 
     def logits(self, obs: torch.Tensor, rc: torch.Tensor, hidden: torch.Tensor | None = None):
-        """The policy head's outputs, action logits or a Box action's mean (and the next GRU state
-        when the actor has one)."""
+        """The policy head's outputs, action logits, a Box action's mean or a Kumaraswamy head's raw
+        concentrations (and the next GRU state when the actor has one)."""
         x = torch.cat([obs, rc], dim=-1) if rc.shape[-1] else obs
         if not self.actor_gru:
             return self.actor(x), None

@@ -14,8 +14,8 @@ an optional ``communication_graph()`` (receiver -> the senders it hears) restric
 ``teams()`` ({name: [agent names]}) says who shares credit through the channel, else the teams are
 the agents' names without their index (``ImportedParallelEnv.teams``). Agents whose spaces differ
 get their own parameter groups (``ImportedParallelEnv.roles``). ``Box`` actions (continuous) train
-through a Gaussian policy head (``a3c2/net/gaussian_head.py``) where every agent acts in a Box; a team
-that mixes Box and Discrete agents is refused (``mixed_actions``).
+through a Gaussian or a Kumaraswamy policy head (``a3c2/net/gaussian_head.py``, ``kumaraswamy_head.py``)
+where every agent acts in a Box; a team that mixes Box and Discrete agents is refused (``mixed_actions``).
 
 A name that cannot be imported, is not callable, does not return a ParallelEnv or returns one
 with spaces A3C2 cannot train on is an ``EnvSpecError`` with a one-line message.

@@ -40,8 +40,8 @@ class TeamPolicy:
     @torch.no_grad()
     def act(self, obs: dict, graph: dict | None = None) -> dict:
         """Actions {agent: int} for the agents in ``obs`` (the live ones); a continuous team's are
-        float32 vectors {agent: array}, sampled from the Gaussian head (the mean if greedy) and
-        clipped into the agent's Box.
+        float32 vectors {agent: array}, sampled from the Box head (the Gaussian's mean or the
+        Kumaraswamy's median if greedy) and clipped or scaled into the agent's Box.
 
         ``graph``: where the environment restricts hearing (``--topology local``), its
         ``communication_graph()`` at this step (receiver -> the senders it hears), or its

@@ -94,7 +94,8 @@ class GroupNets(nn.Module):
         else:
             self.actor = glorot_mlp([spec.obs_dim + spec.rc_dim, h1, h2, spec.head_size])
         if spec.kumaraswamy:
-            # Both concentrations start near 1.5 whatever the observation (kumaraswamy_head.START_RAW).
+            # Both concentrations start at 1.5 where the last layer's Glorot weights add nothing, near it
+            # elsewhere: a broad distribution over the Box (kumaraswamy_head.START_RAW says why not 1).
             with torch.no_grad():
                 (self.actor_head if actor_gru else self.actor)._linears[-1].bias.fill_(START_RAW)
         elif spec.continuous:

@@ -67,6 +67,11 @@ ENVS = {
     "speaker-listener-continuous": (
         "mpe2.simple_speaker_listener_v4:parallel_env", {"continuous_actions": True},
         ["--workers", "1", "--max-steps", "750000", "--max-time", "1800", "--team", "team=speaker_0,listener_0"]),
+    # The same with the bounded Kumaraswamy head in place of the Gaussian (docs/OWN_ENV.md).
+    "speaker-listener-kumaraswamy": (
+        "mpe2.simple_speaker_listener_v4:parallel_env", {"continuous_actions": True},
+        ["--workers", "1", "--max-steps", "750000", "--max-time", "1800", "--team", "team=speaker_0,listener_0",
+         "--action-dist", "kumaraswamy"]),
     # mpe2 Simple Spread with continuous actions: 3 agents (one team by their names) cover 3 landmarks.
     "spread-continuous": ("mpe2.simple_spread_v4:parallel_env", {"continuous_actions": True},
                           ["--workers", "1", "--max-steps", "750000", "--max-time", "1800"]),

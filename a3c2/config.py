@@ -125,11 +125,14 @@ class ModelConfig:
     into the Box (clip), or low + (high - low) * sigmoid(u) where both bounds are finite (sigmoid: no
     sample piles up on a bound); either way the loss takes u's log-probability, exact since the map
     has no parameter. The kumaraswamy head draws in [0, 1] and scales into the Box itself"""
-    action_dist: Literal["gaussian", "kumaraswamy"] = "gaussian"
+    action_dist: Literal["auto", "gaussian", "kumaraswamy"] = "auto"
     """Box actions only: the policy head's distribution per action value: gaussian (a learned
-    state-independent std, the sample clipped or squashed into the Box), or kumaraswamy (a
-    Beta-like distribution on [0, 1] with both concentrations functions of the observation, the
-    sample x scaled to low + (high - low) * x; every bound must be finite)"""
+    state-independent std, the sample clipped or squashed into the Box), kumaraswamy (a Beta-like
+    distribution on [0, 1] with both concentrations functions of the observation, the sample x
+    scaled to low + (high - low) * x; every bound must be finite), or auto: kumaraswamy for a group
+    whose Box bounds are all finite (unless --action-squash sigmoid asks for the Gaussian), else
+    gaussian. Why auto prefers it: on mpe spread with continuous actions the Gaussian ends with
+    every agent at the landmarks' centroid, the Kumaraswamy head covers them (docs/RESULTS.md)"""
 
 
 @dataclass
@@ -303,6 +306,8 @@ class Config:
     def from_dict(cls, data: dict) -> "Config":
         try:
             sections = {"env": EnvConfig, **SECTIONS}
+            # A run saved before action_dist existed had the Gaussian head, whatever auto picks now.
+            data = {**data, "model": {"action_dist": "gaussian", **data["model"]}}
             return cls(preset=data["preset"], **{name: section(**data[name]) for name, section in sections.items()})
         except (KeyError, TypeError) as e:
             raise ConfigError(f"not a valid a3c2 config: {e}") from None

@@ -44,8 +44,8 @@ CASES = {
     "discrete": (dict(preset="hidden-reward"), 8),
     "discrete-gru": (dict(preset="hidden-reward", actor_gru=True), 8),
     "traffic-gru": (dict(preset="traffic", actor_gru=True), 8),  # local topology, roles, cars entering
-    "box": (dict(env=ECHO, env_kwargs={"length": 12}, comm_channels=4), 10),
-    "box-gru": (dict(env=ECHO, env_kwargs={"length": 12}, comm_channels=4, actor_gru=True), 10),
+    "box": (dict(env=ECHO, env_kwargs={"length": 12}, comm_channels=4, action_dist="gaussian"), 10),
+    "box-gru": (dict(env=ECHO, env_kwargs={"length": 12}, comm_channels=4, action_dist="gaussian", actor_gru=True), 10),
     "box-kumaraswamy": (dict(env=ECHO, env_kwargs={"length": 12}, comm_channels=4, action_dist="kumaraswamy"), 10),
     "box-kumaraswamy-gru": (dict(env=ECHO, env_kwargs={"length": 12}, comm_channels=4, action_dist="kumaraswamy",
                                  actor_gru=True), 10),

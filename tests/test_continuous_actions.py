@@ -40,6 +40,14 @@ from envs.random_policy import random_policy
 from tests.algo_fixtures import sized_shape, tiny_config, tiny_rollout
 from tests.test_comm_gradient import finite_difference_check
 
+
+def gaussian_config(**channel):
+    """tiny_config with the Gaussian head asked for by name: its Boxes are bounded, where auto
+    picks the Kumaraswamy head (tests/test_kumaraswamy_head.py has that head's own cases)."""
+    cfg = tiny_config(**channel)
+    cfg.model.action_dist = "gaussian"
+    return cfg
+
 ECHO = "tests.box_env_fixture:make"
 
 
@@ -93,7 +101,7 @@ def box_rollout(cfg, width=2, **kw):
 
 @pytest.mark.parametrize("channel", [{}, {"receive": "mean"}, {"noise": 0.3}, {"p_jumble": 0.5}])
 def test_comm_gradient_of_a_box_team_matches_finite_differences(channel):
-    cfg = tiny_config(**channel)
+    cfg = gaussian_config(**channel)
     team, ch = box_team(cfg)
     jumbled = None
     if cfg.channel.p_jumble:
@@ -109,7 +117,7 @@ def test_comm_gradient_of_a_box_team_matches_finite_differences(channel):
 
 def test_log_std_gradient_matches_finite_differences_with_padded_actions():
     # Agents with Box actions of 1, 2 and 3 values: the padding entries must count nothing.
-    cfg = tiny_config()
+    cfg = gaussian_config()
     team, ch = box_team(cfg, dims=(1, 2, 3))
     ro = box_rollout(cfg, width=3)
     team.zero_grad()
@@ -149,7 +157,7 @@ def test_log_std_is_soft_capped_at_half_the_box_width():
 
 
 def test_a_box_group_starts_at_the_configured_log_std_and_caps_it_by_its_agents_bounds():
-    cfg = tiny_config()
+    cfg = gaussian_config()
     cfg.model.action_log_std = -0.5
     team = build_team(cfg, sized_shape(2, (2, 2), (3, 3), roles=("a", "a"), continuous=True))
     # sized_shape's Boxes are [-1, 1]: the cap is log 1 = 0, and the start -0.5 is below it
@@ -170,7 +178,7 @@ def test_sigmoid_squash_maps_samples_into_bounded_boxes_and_clips_elsewhere():
 
 
 def test_a_sigmoid_team_acts_in_its_box_and_its_greedy_action_is_the_squashed_mean():
-    cfg = tiny_config()
+    cfg = gaussian_config()
     cfg.model.action_squash = "sigmoid"
     shape = sized_shape(1, (2,), (2,), continuous=True)  # a Box [-1, 1]^2
     team = build_team(cfg, shape, seed=3)

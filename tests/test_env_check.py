@@ -124,3 +124,15 @@ def test_bad_envs_and_args_are_one_line_exit_2(args, needle):
     res = check_env(*args)
     assert res.exit_code == 2, res.output
     assert len(res.stderr.strip().splitlines()) == 1 and needle in res.stderr
+
+
+@pytest.mark.parametrize("args,head", [
+    ((), "kumaraswamy (--action-dist auto: every bound is finite)"),
+    (("--action-dist", "gaussian"), "gaussian"),
+    (("--env-arg", "unbounded=true"), "gaussian (--action-dist auto: a bound is infinite, or --action-squash)"),
+])
+def test_a_box_env_is_told_which_policy_head_it_gets(args, head):
+    res = check_env("tests.box_env_fixture:make", *args)
+    assert res.exit_code == 0, res.output
+    assert f"Box policy head: {head}" in res.stdout
+    assert "Box policy head" not in check_env(ENV).stdout  # Discrete actions: no such line

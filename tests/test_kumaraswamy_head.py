@@ -4,6 +4,7 @@ communication gradient through it; the team's padding of its outputs; and the re
 cannot take (an infinite bound, the Gaussian's sigmoid squash)."""
 
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -11,12 +12,13 @@ import pytest
 import torch
 from click.testing import CliRunner
 
+from a3c2 import api
 from a3c2.algo.channel import Channel
-from a3c2.algo.env_shape import check_bounded_for_kumaraswamy
+from a3c2.algo.env_shape import EnvShape, check_bounded_for_kumaraswamy
 from a3c2.algo.loss import a3c2_loss
 from a3c2.algo.team_networks import Team, group_specs
 from a3c2.cli import main
-from a3c2.config import ConfigError
+from a3c2.config import Config, ConfigError
 from a3c2.net.kumaraswamy_head import (
     EPS,
     START_RAW,
@@ -237,3 +239,23 @@ def test_the_gaussians_sigmoid_squash_is_refused_beside_it():
     cfg.model.action_squash = "sigmoid"
     with pytest.raises(ConfigError, match="--action-squash sigmoid maps a Gaussian sample"):
         cfg.check()
+
+
+def test_auto_gives_the_kumaraswamy_head_to_bounded_boxes_only():
+    cfg = tiny_config()
+    assert cfg.model.action_dist == "auto"
+    bounded = sized_shape(2, (2, 2), (3, 3), roles=("a", "a"), continuous=True)  # Boxes [-1, 1]
+    assert {s.action_dist for s in group_specs(cfg, bounded)} == {"kumaraswamy"}
+    cfg.model.action_squash = "sigmoid"  # a squash of Gaussian samples: the Gaussian
+    assert {s.action_dist for s in group_specs(cfg, bounded)} == {"gaussian"}
+    unbounded = api.make_config(env="tests.box_env_fixture:make", env_kwargs={"unbounded": True})
+    assert {s.action_dist for s in group_specs(unbounded, EnvShape.probe(unbounded))} == {"gaussian"}
+    discrete = sized_shape(2, (2, 2), (3, 3), roles=("a", "a"))
+    assert {s.action_dist for s in group_specs(tiny_config(), discrete)} == {"gaussian"}  # unused there
+
+
+def test_a_run_saved_before_the_field_existed_keeps_its_gaussian_head():
+    saved = json.loads(Config().to_json())
+    del saved["model"]["action_dist"]
+    assert Config.from_dict(saved).model.action_dist == "gaussian"
+    assert Config.from_dict(json.loads(Config().to_json())).model.action_dist == "auto"

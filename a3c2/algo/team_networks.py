@@ -11,6 +11,7 @@ from a3c2.algo.env_shape import EnvShape
 from a3c2.config import Config
 from a3c2.net.gaussian_head import log_std_caps
 from a3c2.net.networks import GroupNets, GroupSpec
+from envs.box_actions import unbounded_box_entry
 
 
 def group_specs(cfg: Config, shape: EnvShape) -> list[GroupSpec]:
@@ -31,12 +32,21 @@ def group_specs(cfg: Config, shape: EnvShape) -> list[GroupSpec]:
         specs.append(GroupSpec(
             name=key, agents=members, obs_dim=obs_dim, num_actions=n_actions, continuous=is_box,
             log_std_caps=group_log_std_caps(shape, members, cfg.model.action_squash) if is_box else (),
-            action_dist=cfg.model.action_dist,
+            action_dist=box_head(cfg, shape) if is_box else "gaussian",
             critic_dim=shape.state_dim if cfg.model.centralized_critic else obs_dim,
             rc_dim=rc_dim(cfg.channel, n, cc, shape.graph_roles),
             message_dim=message_dim(cfg.channel, n, cc),
         ))
     return specs
+
+
+def box_head(cfg: Config, shape: EnvShape) -> str:
+    """The Box head of the team (ModelConfig.action_dist), auto resolved from every agent's Box:
+    one head for all groups, as acting and the loss take one per team."""
+    if cfg.model.action_dist != "auto":
+        return cfg.model.action_dist
+    bounded = unbounded_box_entry(shape.action_boxes) is None
+    return "kumaraswamy" if bounded and cfg.model.action_squash == "clip" else "gaussian"
 
 
 def group_log_std_caps(shape: EnvShape, members, squash: str = "clip") -> tuple[float, ...]:

@@ -61,7 +61,8 @@ def check_env(cfg: Config, seconds: float = SPEED_SECONDS) -> dict:
                                  else roles_source),
                   teams=[{"name": n, "agents": [shape.agent_names[j] for j in m]}
                          for n, m in zip(teams.names, teams.members)],
-                  teams_source=teams.source, state_size=shape.state_dim, parameters=parameter_counts(team))
+                  teams_source=teams.source, state_size=shape.state_dim, parameters=parameter_counts(team),
+                  box_head=box_head_of(cfg, team))
     base = resident_bytes()
     start = time.monotonic()
     with closing(envs.make_vec(env.name, cfg.train.envs_per_worker, seed=cfg.train.seed, **env.kwargs)) as vec:
@@ -155,6 +156,16 @@ def memory_estimate(cfg: Config, team, base_bytes: int, env_bytes: int) -> dict:
             "rollout_bytes": rollout, "workers": t.workers}
 
 
+def box_head_of(cfg: Config, team) -> str | None:
+    """The policy head a Box team gets (``--action-dist``, auto resolved), None for Discrete actions."""
+    if not team.continuous:
+        return None
+    if cfg.model.action_dist != "auto":
+        return team.action_dist
+    why = "every bound is finite" if team.action_dist == "kumaraswamy" else "a bound is infinite, or --action-squash"
+    return f"{team.action_dist} (--action-dist auto: {why})"
+
+
 def layer_widths(nets: torch.nn.Module) -> int:
     """The values one agent's pass through its group's networks produces and keeps: each linear
     layer's input and output, a GRU cell's input and its three gates and state."""
@@ -194,6 +205,8 @@ def describe(report: dict) -> str:
     if "refused" in report:  # its one line follows on stderr, as every user error's
         return "\n".join(lines)
     lines.append(f"parameter groups ({report['groups_source']}): {parts(report['groups'])}")
+    if report["box_head"]:
+        lines.append(f"Box policy head: {report['box_head']}")
     lines.append(f"teams ({report['teams_source']}): {parts(report['teams'])}")
     lines += hearing_lines(report["hearing"])
     state = report["state_size"]

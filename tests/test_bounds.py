@@ -235,9 +235,18 @@ def test_bounds_takes_the_presets_env_arguments():
     (["--env", "navigation", "--env-arg", "size=0"], "navigation"),
     (["--env", "mpe-tag", "--env-arg", "backend=mpe2", "--policy", "oracle"], "no oracle"),
     (["--env", "navigation", "--policy", "scripted"], "no scripted"),
+    (["--env", "mpe-spread", "--env-arg", "continuous_actions=true", "--policy", "oracle"], "no oracle"),
 ])
 def test_bounds_user_errors_are_one_line_and_exit_2(args, needle):
     res = CliRunner().invoke(main, ["bounds", *args, "--episodes", "2"])
     assert res.exit_code == 2
     lines = res.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and needle in lines[0]
+
+
+def test_bounds_of_a_box_env_is_its_random_policy():
+    # The scripted policies choose Discrete moves: on mpe-spread's Box actions only random runs.
+    res = CliRunner().invoke(main, ["bounds", "--env", "mpe-spread", "--env-arg", "continuous_actions=true",
+                                    "--episodes", "4", "--json"])
+    assert res.exit_code == 0, res.output
+    assert list(json.loads(res.stdout)) == ["random"]

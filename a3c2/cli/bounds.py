@@ -29,7 +29,8 @@ def env_config(preset: str | None, env: str | None, env_args) -> EnvConfig:
 
 def native_env(env: EnvConfig) -> bool:
     """Build the environment once (an unknown one or arguments it refuses are user errors, caught
-    before any episode runs); True when it runs a native core, which scripted policies read."""
+    before any episode runs); True when it runs a native core with Discrete actions, which the
+    scripted policies read and choose from (they have no Box form)."""
     try:
         vec = envs.make_vec(env.name, 1, seed=0, **env.kwargs)
     except envs.UnknownEnvError as e:
@@ -37,7 +38,7 @@ def native_env(env: EnvConfig) -> bool:
     except (TypeError, ValueError) as e:
         line = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise UserError(line if line.startswith(env.name) else f"{env.name}: {line}") from None
-    native = hasattr(vec, "core")
+    native = hasattr(vec, "core") and not any(getattr(vec.core, "action_boxes", ()))
     vec.close()
     return native
 
@@ -52,7 +53,8 @@ def chosen_policies(env: EnvConfig, policy: str) -> tuple[str, ...]:
     for p in chosen:
         if p != "random" and not has[p]:
             raise UserError(f"{env.name}: no {p} here; it exists for the native cores of "
-                            f"{', '.join(SCRIPTED[p])} (no --env-arg backend=mpe2); --policy random runs on any env")
+                            f"{', '.join(SCRIPTED[p])} with Discrete actions (no --env-arg backend=mpe2, "
+                            "no continuous_actions); --policy random runs on any env")
     return chosen
 
 

@@ -24,12 +24,13 @@ from tests.netns_hosts import NamespaceError, Network, why_unavailable
 
 TIERS = {
     "unit": """
-        test_baselines_team_arrays test_benchmarks_import test_channel test_checkpoint test_comm_gradient
-        test_dependencies test_deploy_agent_node test_deploy_inbox test_doc_links test_env_contract
-        test_env_mpe test_env_traffic test_fast_paths test_fig12 test_kumaraswamy_head test_layering test_lint
-        test_mpe2_contract test_own_env_pettingzoo test_reference_anchor test_results_records test_returns test_rollout
-        test_run_dir test_server_coalesce
-        test_sample_efficiency test_seeding test_server_core test_team test_wire""",
+        test_baselines_team_arrays test_benchmarks_import test_channel test_checkpoint
+        test_comm_gradient test_continuous_spread test_dependencies test_deploy_agent_node
+        test_deploy_inbox test_doc_links test_env_contract test_env_mpe test_env_traffic test_fast_paths
+        test_fig12 test_kumaraswamy_head test_layering test_lint test_mpe2_contract
+        test_own_env_pettingzoo test_reference_anchor test_results_records test_returns test_rollout
+        test_run_dir test_sample_efficiency test_seeding test_server_coalesce test_server_core test_team
+        test_wire""",
     "integration": """
         test_acting test_baselines_batched_env test_baselines_smoke test_bounds test_cli_options
         test_continuous_actions test_deploy_serial test_env_check test_env_grid test_mpe_native

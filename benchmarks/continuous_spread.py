@@ -23,6 +23,8 @@ import sys
 import time
 from pathlib import Path
 
+from a3c2.config import config_from_preset
+from a3c2.tools.policy_bounds import measure
 from a3c2.tools.results import provenance
 
 A3C2 = [sys.executable, "-m", "a3c2"]
@@ -65,8 +67,14 @@ def training_clock(run: Path) -> float:
     return float(json.loads(lines[-1])["time"])
 
 
-def record(results: dict, episodes: int, machine: str) -> dict:
-    """One group per head, one dict per run with the columns' values."""
+def random_policy(episodes: int, seed: int = 12345) -> dict:
+    """Uniform draws in each Box on the same env, counted as ``a3c2 eval`` counts (``a3c2 bounds``)."""
+    env = config_from_preset("mpe-spread").env
+    return measure(env.name, "random", episodes, seed, **{**env.kwargs, "continuous_actions": True})
+
+
+def record(results: dict, episodes: int, machine: str, rand: dict | None = None) -> dict:
+    """One group per head, one dict per run with the columns' values; the random policy's beside them."""
     where = provenance(machine)
     groups = {}
     for head, runs in results.items():
@@ -76,6 +84,12 @@ def record(results: dict, episodes: int, machine: str) -> dict:
                        f"&& a3c2 eval DIR --episodes {episodes} --json",
             "runs": [{"seed": seed, "return": r["return_mean"],
                       **{c["key"]: r[c["key"]] for c in COLUMNS[1:] if c["key"] in r}} for seed, r in runs]}
+    if rand is not None:
+        groups["random"] = {
+            "label": "random policy", **where, "episodes": episodes,
+            "command": f"a3c2 bounds --preset mpe-spread --env-arg continuous_actions=true --policy random "
+                       f"--episodes {episodes} --json",
+            "runs": [{"return": rand["return_mean"], **{c["key"]: rand[c["key"]] for c in COLUMNS[1:-1]}}]}
     return {"env_steps": 12_000_000, "columns": COLUMNS, "groups": groups}
 
 
@@ -85,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--machine", default="unrecorded", help="an id of docs/results/machines.json")
+    ap.add_argument("--no-random", action="store_true", help="leave the random policy's row out")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -96,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{head} seed {seed}: greedy min_dist_sum {r['env/min_dist_sum']:.3f}, "
                   f"final {r['env/final_min_dist_sum']:.3f}, return {r['return_mean']:.2f}", flush=True)
     path = args.out / "continuous-spread.json"
-    path.write_text(json.dumps(record(results, args.episodes, args.machine), indent=1) + "\n")
+    rand = None if args.no_random else random_policy(args.episodes)
+    path.write_text(json.dumps(record(results, args.episodes, args.machine, rand), indent=1) + "\n")
     print(f"wrote {path}")
     return 0
 

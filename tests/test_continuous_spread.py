@@ -22,7 +22,7 @@ def test_finished_runs_are_reused_and_recorded_with_their_training_clock(tmp_pat
     fake_run(tmp_path, "kumaraswamy", 1, 0.64, 1000.0)
     fake_run(tmp_path, "kumaraswamy", 2, 0.62, 1200.0)
     assert continuous_spread.main(["--heads", "kumaraswamy", "--seeds", "1", "2", "--machine", "epyc-2c",
-                                   "--out", str(tmp_path)]) == 0  # nothing trained: both runs are there
+                                   "--no-random", "--out", str(tmp_path)]) == 0  # nothing trained: both runs are there
     rec = json.loads((tmp_path / "continuous-spread.json").read_text())
     group = rec["groups"]["kumaraswamy"]
     assert group["machine"] == "epyc-2c" and group["episodes"] == 500
@@ -32,3 +32,12 @@ def test_finished_runs_are_reused_and_recorded_with_their_training_clock(tmp_pat
     table = runs_table(rec, {"machines": {"machines": [{"id": "epyc-2c"}]}})
     assert "| kumaraswamy head | 1 | -51.00 | 0.640 | 0.160 |" in table
     assert "**0.630 ± 0.014**" in table  # the mean ± std over the two seeds, by hand: (0.64 + 0.62) / 2
+
+
+def test_the_random_policy_row_is_uniform_draws_in_the_box():
+    rand = continuous_spread.random_policy(episodes=8)
+    assert rand["episodes"] == 8 and 1.5 < rand["env/min_dist_sum"] < 2.6  # the bounds record's random: 2.1
+    rec = continuous_spread.record({}, 8, "epyc-2c", rand)
+    assert rec["groups"]["random"]["runs"] == [{"return": rand["return_mean"], **{
+        k: rand[k] for k in ("env/min_dist_sum", "env/final_min_dist_sum", "env/occupied_final",
+                             "env/assignment_optimal", "env/collisions")}}]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from a3c2.algo.channel import Channel
@@ -61,3 +62,16 @@ def tiny_rollout(cfg: Config, t=4, b=2, j=3, d=2, a=3, seed=0, delivered=None, j
         ended=torch.from_numpy(ended), alive=torch.ones(t, b, j, dtype=torch.float64),
         keep_hidden=None, hidden0=None, roles=None if roles is None else torch.as_tensor(roles),
     )
+
+
+def assert_loss_gradient_matches_central_differences(param: torch.Tensor, loss_of, name: str = "") -> None:
+    """Each entry of ``param.grad`` (already backpropagated) against the central difference of
+    ``loss_of()`` at +-1e-6 in that entry alone (float64 networks)."""
+    for i in range(param.numel()):
+        old = param.data.view(-1)[i].item()
+        losses = []
+        for step in (1e-6, -1e-6):
+            param.data.view(-1)[i] = old + step
+            losses.append(float(loss_of()))
+        param.data.view(-1)[i] = old
+        assert param.grad.view(-1)[i].item() == pytest.approx((losses[0] - losses[1]) / 2e-6, rel=1e-4, abs=1e-8), name

@@ -37,7 +37,7 @@ from deploy.serial import run_serial
 from deploy.team_layout import team_layout
 from envs.box_actions import BoxActions, check_box_actions, clip_team_actions, squash_team_actions, to_env_actions
 from envs.random_policy import random_policy
-from tests.algo_fixtures import sized_shape, tiny_config, tiny_rollout
+from tests.algo_fixtures import assert_loss_gradient_matches_central_differences, sized_shape, tiny_config, tiny_rollout
 from tests.test_comm_gradient import finite_difference_check
 
 
@@ -123,15 +123,8 @@ def test_log_std_gradient_matches_finite_differences_with_padded_actions():
     team.zero_grad()
     a3c2_loss(team, ch, ro, cfg.train).total.backward()
     for name, nets in team.groups.items():
-        p = nets.actor_log_std
-        for i in range(p.numel()):
-            old = p.data[i].item()
-            losses = []
-            for step in (1e-6, -1e-6):
-                p.data[i] = old + step
-                losses.append(float(a3c2_loss(team, ch, ro, cfg.train).total.detach()))
-            p.data[i] = old
-            assert p.grad[i].item() == pytest.approx((losses[0] - losses[1]) / 2e-6, rel=1e-4, abs=1e-8), name
+        assert_loss_gradient_matches_central_differences(
+            nets.actor_log_std, lambda: a3c2_loss(team, ch, ro, cfg.train).total.detach(), name)
     padded = ro.actions.clone()
     padded[..., 0, 1:] = 99.0  # agent 0 has one action value: the others are padding
     ro_padded = box_rollout(cfg, width=3)

@@ -30,7 +30,7 @@ from a3c2.net.kumaraswamy_head import (
     sample_kumaraswamy,
 )
 from envs.box_actions import BoxActions, scale_unit_actions
-from tests.algo_fixtures import sized_shape, tiny_config, tiny_rollout
+from tests.algo_fixtures import assert_loss_gradient_matches_central_differences, sized_shape, tiny_config, tiny_rollout
 from tests.test_comm_gradient import finite_difference_check
 
 A = torch.tensor([1.0 + 1e-9, 1.2, 3.0, 1.5, 9.0, 1.05], dtype=torch.float64)
@@ -191,15 +191,8 @@ def test_the_concentrations_gradient_matches_finite_differences_and_padding_coun
     team.zero_grad()
     a3c2_loss(team, ch, ro, cfg.train).total.backward()
     for name, nets in team.groups.items():
-        p = nets.actor._linears[-1].bias
-        for i in range(p.numel()):
-            old = p.data[i].item()
-            losses = []
-            for step in (1e-6, -1e-6):
-                p.data[i] = old + step
-                losses.append(float(a3c2_loss(team, ch, ro, cfg.train).total.detach()))
-            p.data[i] = old
-            assert p.grad[i].item() == pytest.approx((losses[0] - losses[1]) / 2e-6, rel=1e-4, abs=1e-8), name
+        assert_loss_gradient_matches_central_differences(
+            nets.actor._linears[-1].bias, lambda: a3c2_loss(team, ch, ro, cfg.train).total.detach(), name)
     padded = unit_rollout(cfg, width=3)
     padded.actions[..., 0, 1:] = 0.0  # agent 0 has one action value: the others are padding
     same = a3c2_loss(team, ch, ro, cfg.train).total.item()

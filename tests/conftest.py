@@ -44,6 +44,7 @@ TIERS = {
         test_presets test_readme test_render test_spread_collisions_by_step""",
 }
 TIER_OF = {name: tier for tier, names in TIERS.items() for name in names.split()}
+TIER_RANK = {"system": 0, "integration": 1, "unit": 2}
 
 
 def pytest_configure(config):
@@ -57,6 +58,10 @@ def pytest_collection_modifyitems(config, items):
         raise pytest.UsageError(f"test files without a tier (add them to TIERS in tests/conftest.py): {unplaced}")
     for item in items:
         item.add_marker(TIER_OF[Path(item.fspath).stem])
+    # The slow tiers first (a stable sort keeps each file's order): pytest-xdist hands files to its
+    # processes in this order, so the minutes-long system files start early and the quick unit
+    # files fill the end, where one process would otherwise run the last netns file alone.
+    items.sort(key=lambda item: TIER_RANK[TIER_OF[Path(item.fspath).stem]])
 
 
 @pytest.fixture

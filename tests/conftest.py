@@ -57,10 +57,16 @@ def pytest_collection_modifyitems(config, items):
     if unplaced:
         raise pytest.UsageError(f"test files without a tier (add them to TIERS in tests/conftest.py): {unplaced}")
     for item in items:
-        item.add_marker(TIER_OF[Path(item.fspath).stem])
-    # The slow tiers first (a stable sort keeps each file's order): pytest-xdist hands files to its
-    # processes in this order, so the minutes-long system files start early and the quick unit
-    # files fill the end, where one process would otherwise run the last netns file alone.
+        stem = Path(item.fspath).stem
+        item.add_marker(TIER_OF[stem])
+        # pytest-xdist's work units (--dist loadgroup): the whole system tier is one, run in order by
+        # one process, so that no two system tests (real processes, lossy links, leases) ever share
+        # the cores; each other file is one, so its module fixtures are built once. The other
+        # process runs the unit and integration files meanwhile, and is done before the netns
+        # files at the system tier's end, which need a quiet machine (a lossy-link test failed
+        # twice in three runs with a test beside it).
+        item.add_marker(pytest.mark.xdist_group("system" if TIER_OF[stem] == "system" else stem))
+    # The system tier first (a stable sort keeps each file's order), so that its long unit starts at once.
     items.sort(key=lambda item: TIER_RANK[TIER_OF[Path(item.fspath).stem]])
 
 

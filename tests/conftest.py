@@ -45,6 +45,10 @@ TIERS = {
 }
 TIER_OF = {name: tier for tier, names in TIERS.items() for name in names.split()}
 TIER_RANK = {"system": 0, "integration": 1, "unit": 2}
+# The files that take longest (over 30 s alone on 2 cores, a profile of 2026-12-24), started first
+# so that the two processes end together rather than one waiting on a long file collected last.
+LONGEST_FIRST = ("test_netns_deploy", "test_netns_training", "test_deploy_processes", "test_mpe_native",
+                 "test_distributed_network")
 
 
 def pytest_configure(config):
@@ -59,15 +63,19 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         stem = Path(item.fspath).stem
         item.add_marker(TIER_OF[stem])
-        # pytest-xdist's work units (--dist loadgroup): the whole system tier is one, run in order by
-        # one process, so that no two system tests (real processes, lossy links, leases) ever share
-        # the cores; each other file is one, so its module fixtures are built once. The other
-        # process runs the unit and integration files meanwhile, and is done before the netns
-        # files at the system tier's end, which need a quiet machine (a lossy-link test failed
-        # twice in three runs with a test beside it).
-        item.add_marker(pytest.mark.xdist_group("system" if TIER_OF[stem] == "system" else stem))
-    # The system tier first (a stable sort keeps each file's order), so that its long unit starts at once.
-    items.sort(key=lambda item: TIER_RANK[TIER_OF[Path(item.fspath).stem]])
+        # pytest-xdist's work units (--dist loadgroup): each file is one, so its module fixtures
+        # are built once and its tests run in order. Two system files may run side by side; the
+        # netns lossy-link test, which failed beside another test while its UDP link came up
+        # late, now starts its world only once the relay has seen that link carry traffic.
+        item.add_marker(pytest.mark.xdist_group(stem))
+    # The longest files, then the system tier, then the rest (a stable sort keeps each file's order).
+    items.sort(key=start_order)
+
+
+def start_order(item) -> tuple[int, int]:
+    stem = Path(item.fspath).stem
+    longest = LONGEST_FIRST.index(stem) if stem in LONGEST_FIRST else len(LONGEST_FIRST)
+    return longest, TIER_RANK[TIER_OF[stem]]
 
 
 @pytest.fixture

@@ -245,8 +245,6 @@ def test_a_real_lossy_link_loses_what_the_relay_drops_and_matches_injected_loss(
                                  "--target", f"{host1.ip}:{AGENT1_UDP}", "--p-drop", str(P_DROP), "--seed", "13")
     wait_for(lambda: "relaying" in relay.stdout() or not relay.alive(), 60, "the relay to listen")
     config0, config1 = agent_configs(tmp_path)
-    world = start_world(network, world_host, run_dir, run, LOSSY_EPISODES, "--start-timeout", str(START_TIMEOUT_S),
-                        "--seed", str(WORLD_SEED))
     agent1 = start_agent(network, host1, run_dir, run, "agent_1", "--connect", endpoint, "--zenoh-config", config1)
     # agent_0 opens both links to agent_1, so agent_1 must listen first: a UDP open that meets
     # nobody just waits (the relay, not agent_0, gets the port-unreachable), and in a 15 s run
@@ -257,6 +255,12 @@ def test_a_real_lossy_link_loses_what_the_relay_drops_and_matches_injected_loss(
     agent0 = start_agent(network, host0, run_dir, run, "agent_0", "--connect", endpoint, "--zenoh-config", config0,
                          "--connect", host1.endpoint("tcp", AGENT1_TCP) + "?rel=1",
                          "--connect", relay_host.endpoint("udp", RELAY_PORT) + "?rel=0")
+    # The world starts last, once the UDP link carries traffic both ways: the agents wait for it
+    # (--start-timeout), and the first episodes' messages no longer go over TCP while the UDP
+    # open is still under way, which beside another test's load it was (2 failures in 3 runs).
+    wait_for(lambda: "link_up" in relay.stdout() or not relay.alive(), START_TIMEOUT_S, "the UDP link to come up")
+    world = start_world(network, world_host, run_dir, run, LOSSY_EPISODES, "--start-timeout", str(START_TIMEOUT_S),
+                        "--seed", str(WORLD_SEED))
     result = result_of(world, [agent0, agent1])
     relay.signal(signal.SIGTERM)
     assert relay.wait(EXIT_TIMEOUT_S) == 0

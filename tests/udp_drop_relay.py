@@ -4,7 +4,9 @@ HOST:PORT --p-drop P [--delay-ms D] [--seed S] [--pass-first N]``.
 It forwards UDP datagrams between whoever sends to ``--listen`` and ``--target`` (one upstream
 socket per sender, so replies find their way back), in both directions, and drops each datagram
 with probability P drawn from a seeded ``random.Random`` (one draw per datagram, in arrival
-order), after holding it ``--delay-ms``. A test fixture, not a product feature: ``tc netem``
+order), after holding it ``--delay-ms``. It prints one JSON line ``{"link_up": "HOST:PORT"}`` when a
+flow has carried a datagram past its handshake in each direction: the Zenoh link over it is open
+and in use, so a test can hold its traffic back until then. A test fixture, not a product feature: ``tc netem``
 would do this in the kernel, and is not installed here. On SIGTERM or SIGINT it prints one JSON
 line of counts per direction (received, dropped, forwarded) and exits 0.
 
@@ -50,6 +52,8 @@ class Flow:
     client: tuple[str, int]
     upstream: socket.socket
     passed: dict = field(default_factory=lambda: {"out": 0, "back": 0})
+    past_handshake: dict = field(default_factory=lambda: {"out": 0, "back": 0})
+    announced: bool = False
 
 
 class Relay:
@@ -102,11 +106,20 @@ class Relay:
         counts.received += 1
         if flow.passed[direction] < self.pass_first:
             flow.passed[direction] += 1
-        elif self.rng.random() < self.p_drop:
-            counts.dropped += 1
-            return
+        else:
+            self._note_link_use(flow, direction)
+            if self.rng.random() < self.p_drop:
+                counts.dropped += 1
+                return
         self._order += 1
         heapq.heappush(self.due, (time.monotonic() + self.delay_s, self._order, sock, data, to))
+
+    def _note_link_use(self, flow: Flow, direction: str) -> None:
+        """Announce a flow once it carries more than its handshake both ways (dropped or not)."""
+        flow.past_handshake[direction] += 1
+        if not flow.announced and min(flow.past_handshake.values()) > 0:
+            flow.announced = True
+            print(json.dumps({"link_up": f"{flow.client[0]}:{flow.client[1]}"}), flush=True)
 
     def _send_due(self) -> None:
         now = time.monotonic()

@@ -76,7 +76,7 @@ CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
 # ---------------------------------------------------------------------------------------------
-# The synthetic workers (a process of them: ``--synthetic-host RUN ENDPOINT ID...``)
+# The synthetic workers (a process of them: ``--synthetic-host RUN ENDPOINT RELAY K ID...``; RELAY "-": none)
 
 
 def gradients_like(params: dict, seed: int = 0) -> dict:
@@ -95,11 +95,11 @@ def team_shapes(config: dict) -> dict:
     return build_team(cfg, EnvShape.probe(cfg)).shapes()
 
 
-def synthetic_host(run: str, endpoint: str, accumulate: int, ids: list[str]) -> None:
+def synthetic_host(run: str, endpoint: str, accumulate: int, relay: str, ids: list[str]) -> None:
     """One thread per id, each pushing again and again until SIGTERM, every push the sum of
     ``accumulate`` rollouts' gradients (``summed_gradients``, as a worker with ``--accumulate``
-    adds them; the rollouts themselves are not run); then one JSON line: per id, [monotonic end
-    time, round trip s, staleness] of every applied push."""
+    adds them; the rollouts themselves are not run), through ``relay`` unless it is "-"; then one
+    JSON line: per id, [monotonic end time, round trip s, staleness] of every applied push."""
     from a3c2.algo.gradients import summed_gradients
     from worker.zenoh_service import ZenohParameterService
 
@@ -108,7 +108,8 @@ def synthetic_host(run: str, endpoint: str, accumulate: int, ids: list[str]) -> 
     samples: dict[str, list] = {i: [] for i in ids}
     with transport.open_session([endpoint], connect_timeout_s=30) as session:
         def pusher(worker_id: str) -> None:
-            service = ZenohParameterService(session, run, worker_id, stop, lambda text: None)
+            service = ZenohParameterService(session, run, worker_id, stop, lambda text: None,
+                                            relay=None if relay == "-" else relay)
             try:
                 snapshot = service.connect(team_shapes).snapshot
             except Exception:  # StopRequested: stopped before the server answered
@@ -163,15 +164,20 @@ def machine_cpu() -> tuple[float, float]:
     return (sum(fields[:8]) - idle) / CLK_TCK, sum(fields[:8]) / CLK_TCK
 
 
-def cpu_sample(server_pid: int, pushers: list[int]) -> dict:
+def cpu_sample(server_pid: int, pushers: list[int], relays: list[int] = ()) -> dict:
     server, threads = process_cpu(server_pid)
-    others = 0.0
-    for pid in pushers:
+    return {"t": time.monotonic(), "server": server, "threads": threads, "pushers": cpu_of(pushers),
+            "relays": cpu_of(relays), "machine": machine_cpu()}
+
+
+def cpu_of(pids) -> float:
+    total = 0.0
+    for pid in pids:
         try:
-            others += process_cpu(pid)[0]
+            total += process_cpu(pid)[0]
         except FileNotFoundError:
             pass
-    return {"t": time.monotonic(), "server": server, "threads": threads, "pushers": others, "machine": machine_cpu()}
+    return total
 
 
 def cpu_between(a: dict, b: dict) -> dict:
@@ -185,10 +191,12 @@ def cpu_between(a: dict, b: dict) -> dict:
         "server_top_thread_cores": busiest[0] / dt,
         "server_top_thread": busiest[1],
         "pushers_cpu_cores": (b["pushers"] - a["pushers"]) / dt,
+        "relays_cpu_cores": (b.get("relays", 0.0) - a.get("relays", 0.0)) / dt,
         "server_threads_cores": [[name, round(c / dt, 3)] for c, name in busy[:5]],
         "machine_busy_cores": machine,
         # what else ran: the status watch, and whatever else shares the machine
-        "rest_cpu_cores": machine - (b["server"] - a["server"] + b["pushers"] - a["pushers"]) / dt,
+        "rest_cpu_cores": machine - (b["server"] - a["server"] + b["pushers"] - a["pushers"]
+                                     + b.get("relays", 0.0) - a.get("relays", 0.0)) / dt,
         "machine_cores": (b["machine"][1] - a["machine"][1]) / dt,
     }
 
@@ -228,6 +236,14 @@ class Bench:
             return endpoint, endpoint
         return self.server_host.endpoint("tcp", PORT + index), f"tcp/0.0.0.0:{PORT + index}"
 
+    def relay_endpoint(self, server_index: int, j: int) -> tuple[str, str]:
+        """(where workers connect, where it listens) for relay ``j`` of the ``server_index``-th server."""
+        if self.net is None:
+            endpoint = transport.loopback_endpoint(transport.free_tcp_port())
+            return endpoint, endpoint
+        port = PORT + 100 + 16 * server_index + j
+        return self.worker_hosts[j % self.hosts].endpoint("tcp", port), f"tcp/0.0.0.0:{port}"
+
     def start(self, name: str, host_index: int | None, argv: list[str]):
         """A process: on the server's host (None) or on worker host ``host_index``."""
         if self.net is None:
@@ -261,22 +277,43 @@ def wait_until(predicate, timeout: float, what: str, period: float = 0.1):
 
 
 class Served:
-    """One server of the sweep (its own run, port and status watch), at one ``--coalesce``."""
+    """One server of the sweep (its own run, port and status watch), at one ``--coalesce``, with
+    ``relays`` relays in front of it (``a3c2 relay``; on namespace hosts, relay j on worker host j)."""
 
-    def __init__(self, bench: Bench, index: int, preset: str, coalesce: int):
-        self.coalesce, self.run = coalesce, f"bench-tp-{uuid.uuid4().hex[:8]}"
+    def __init__(self, bench: Bench, index: int, preset: str, coalesce: int, relays: int = 0):
+        self.coalesce, self.relays, self.run = coalesce, relays, f"bench-tp-{uuid.uuid4().hex[:8]}"
         self.endpoint, listen = bench.server_endpoint(index)
-        self.proc = bench.start(f"server-c{coalesce}", None, [
+        self.proc = bench.start(f"server-c{coalesce}-r{relays}", None, [
             sys.executable, "-m", "a3c2", "server", "--preset", preset, "--run", self.run, "--listen", listen,
             "--max-steps", str(10**12), "--coalesce", str(coalesce), "--no-progress"])
         self.watch = None
+        self.index, self.relay_procs, self.relay_endpoints = index, [], []
+
+    def start_relays(self, bench: Bench) -> None:
+        for j in range(self.relays):
+            connect, listen = bench.relay_endpoint(self.index, j)
+            proc = bench.start(f"relay-{self.index}-{j}", j, [
+                sys.executable, "-m", "a3c2", "relay", "--run", self.run, "--connect", self.endpoint,
+                "--listen", listen, "--id", f"r{j}"])
+            wait_until(lambda p=proc: "relaying" in p.stdout() or not p.alive(), START_TIMEOUT_S, "a relay")
+            if not proc.alive():
+                raise RuntimeError(f"a relay exited: {proc.stderr()[-2000:]}")
+            self.relay_procs.append(proc)
+            self.relay_endpoints.append(connect)
+
+    def route(self, j: int) -> tuple[str, str]:
+        """(endpoint, relay id or "-") for synthetic worker process j."""
+        if not self.relays:
+            return self.endpoint, "-"
+        return self.relay_endpoints[j % self.relays], f"r{j % self.relays}"
 
     def wait_serving(self, bench: Bench) -> None:
         proc = self.proc
         wait_until(lambda: "serving" in proc.stdout() or not proc.alive(), START_TIMEOUT_S, "the server")
         if not proc.alive():
             raise RuntimeError(f"the server exited: {proc.stderr()[-2000:]}")
-        self.watch = bench.start(f"status-watch-c{self.coalesce}", None, [
+        self.start_relays(bench)
+        self.watch = bench.start(f"status-watch-c{self.coalesce}-r{self.relays}", None, [
             sys.executable, "-m", "tests.netns_status_watch", "--run", self.run, "--connect", self.endpoint,
             "--period", str(STATUS_PERIOD_S)])
 
@@ -286,9 +323,10 @@ def measure(bench: Bench, served: Served, workers: int, accumulate: int, seconds
     ids = [f"n{workers}k{accumulate}-{i}" for i in range(workers)]
     count = max(math.ceil(workers / per_process), min(workers, max(bench.hosts, 1)))
     groups = [ids[j::count] for j in range(count)]  # worker i in process i % count
-    pushers = [bench.start(f"pushers-c{served.coalesce}-k{accumulate}-{workers}-{j}", j, [
-        sys.executable, __file__, "--synthetic-host", served.run, served.endpoint, str(accumulate), *group])
+    pushers = [bench.start(f"pushers-c{served.coalesce}-r{served.relays}-k{accumulate}-{workers}-{j}", j, [
+        sys.executable, __file__, "--synthetic-host", served.run, *served.route(j), str(accumulate), *group])
         for j, group in enumerate(groups)]
+    relay_pids = [p.pid for p in served.relay_procs]
     try:
         def all_pushing():
             assert server.alive(), server.stderr()[-2000:]
@@ -298,9 +336,9 @@ def measure(bench: Bench, served: Served, workers: int, accumulate: int, seconds
 
         wait_until(all_pushing, JOIN_TIMEOUT_S, f"{workers} synthetic workers to push")
         time.sleep(WARMUP_S)
-        cpu0, t0 = cpu_sample(server.pid, [p.pid for p in pushers]), time.monotonic()
+        cpu0, t0 = cpu_sample(server.pid, [p.pid for p in pushers], relay_pids), time.monotonic()
         time.sleep(seconds)
-        cpu1, t1 = cpu_sample(server.pid, [p.pid for p in pushers]), time.monotonic()
+        cpu1, t1 = cpu_sample(server.pid, [p.pid for p in pushers], relay_pids), time.monotonic()
         load = os.getloadavg()[0]
         wait_until(lambda: statuses(watch)[-1][0] > t1, 10, "a status after the window")
     finally:
@@ -319,7 +357,8 @@ def measure(bench: Bench, served: Served, workers: int, accumulate: int, seconds
     cpu = cpu_between(cpu0, cpu1)
     pushes_per_s = applied / (tb - ta)
     return {
-        "coalesce": served.coalesce, "accumulate": accumulate, "workers": workers, "processes": count,
+        "coalesce": served.coalesce, "relays": served.relays, "accumulate": accumulate, "workers": workers,
+        "processes": count,
         # a push is one worker gradient: ``updates_applied`` counts pushes, the version counts Adam steps
         "updates_per_s": pushes_per_s,
         "rollout_gradients_per_s": accumulate * pushes_per_s,
@@ -343,7 +382,8 @@ def sweep(args) -> list[dict]:
         bench = Bench(args.hosts, Path(directory))
         ok = False
         try:
-            servers = [Served(bench, i, args.preset, c) for i, c in enumerate(args.coalesce)]
+            setups = [(c, r) for c in args.coalesce for r in args.relays]
+            servers = [Served(bench, i, args.preset, c, r) for i, (c, r) in enumerate(setups)]
             for served in servers:
                 served.wait_serving(bench)
             rows = []
@@ -359,19 +399,21 @@ def sweep(args) -> list[dict]:
 
 
 def table(rows: list[dict], where: str) -> str:
-    lines = [f"| {where}: synthetic workers (processes) | coalesce | accumulate | pushes applied/s "
+    lines = [f"| {where}: synthetic workers (processes) | coalesce | relays | accumulate | pushes applied/s "
              "| rollout gradients/s | Adam steps/s (pushes a step) | server CPU ms a push | RTT median ms "
              "| RTT p99 ms | staleness mean / max | server CPU (cores) | busiest server thread "
-             "| synthetic workers' CPU | rest of machine | machine busy (of cores) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| synthetic workers' CPU | relays' CPU | rest of machine | machine busy (of cores) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['workers']} ({r['processes']}) | {r['coalesce']} | {r['accumulate']} | "
+        lines.append(f"| {r['workers']} ({r['processes']}) | {r['coalesce']} | {r.get('relays', 0)} | "
+                     f"{r['accumulate']} | "
                      f"{r['updates_per_s']:,.0f} | {r['rollout_gradients_per_s']:,.0f} | "
                      f"{r['steps_per_s']:,.0f} ({r['pushes_per_step']:.2f}) | {r['server_cpu_ms_per_push']:.3f} | "
                      f"{r['rtt_median_ms']:.2f} | {r['rtt_p99_ms']:.2f} | "
                      f"{r['staleness_mean']:.2f} / {r['staleness_max']} | "
                      f"{r['server_cpu_cores']:.2f} | {r['server_top_thread_cores']:.2f} | "
-                     f"{r['pushers_cpu_cores']:.2f} | {r['rest_cpu_cores']:.2f} | "
+                     f"{r['pushers_cpu_cores']:.2f} | {r.get('relays_cpu_cores', 0.0):.2f} | "
+                     f"{r['rest_cpu_cores']:.2f} | "
                      f"{r['machine_busy_cores']:.2f} / {r['machine_cores']:.1f} |")
     return "\n".join(lines)
 
@@ -519,7 +561,7 @@ def cost(preset: str, repeats: int) -> dict:
 
 def main():
     if len(sys.argv) > 1 and sys.argv[1] == "--synthetic-host":
-        synthetic_host(sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5:])
+        synthetic_host(sys.argv[2], sys.argv[3], int(sys.argv[5]), sys.argv[4], sys.argv[6:])
         return
     if len(sys.argv) > 1 and sys.argv[1] == "--echo-server":
         echo_server(sys.argv[2], sys.argv[3], int(sys.argv[4]))
@@ -534,14 +576,17 @@ def main():
                     help="one server per value (its --coalesce), each measured at every worker count")
     ap.add_argument("--accumulate", type=int, nargs="+", default=[1],
                     help="rollouts summed into each synthetic push (as a worker's --accumulate)")
+    ap.add_argument("--relays", type=int, nargs="+", default=[0],
+                    help="relays in front of each server (a3c2 relay; 0: none), the synthetic workers spread over them")
     ap.add_argument("--cost", action="store_true", help="time one push's steps in-process instead")
     ap.add_argument("--repeats", type=int, default=500, help="--cost: pushes timed")
     ap.add_argument("--echo", action="store_true",
                     help="loopback queries to a server shell that only replies (hidden-reward's sizes)")
     ap.add_argument("--out", help="write the results as JSON here")
     args = ap.parse_args()
-    if min(args.workers + args.coalesce + args.accumulate + [args.threads_per_process]) < 1 or args.hosts < 0:
-        ap.error("--workers, --coalesce, --accumulate, --threads-per-process must be >= 1 and --hosts >= 0")
+    if min(args.workers + args.coalesce + args.accumulate + [args.threads_per_process]) < 1 or args.hosts < 0 \
+            or min(args.relays) < 0:
+        ap.error("--workers, --coalesce, --accumulate, --threads-per-process must be >= 1, --hosts and --relays >= 0")
     # every process started here imports tests/ and the packages from this checkout, wherever it runs
     os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
     print(f"load average before: {os.getloadavg()}", flush=True)
@@ -565,7 +610,7 @@ def main():
         rows = sweep(args)
         where = "loopback" if args.hosts == 0 else f"{args.hosts} worker hosts"
         result = {"preset": args.preset, "hosts": args.hosts, "seconds": args.seconds, "coalesce": args.coalesce,
-                  "accumulate": args.accumulate,
+                  "relays": args.relays, "accumulate": args.accumulate,
                   "threads_per_process": args.threads_per_process, "cores": os.cpu_count(), "rows": rows,
                   "wall_s": time.monotonic() - started}
         print(f"\n{args.preset}, {where}, {args.seconds:g} s windows, {os.cpu_count()} cores, "

@@ -1,8 +1,8 @@
 """Sample efficiency and wall time to a return, for rollout configurations of one preset.
 
-Each configuration (B envs per worker, t_max, lr) is trained with real ``a3c2 train`` runs (a
-server and 2 worker processes, one seed after another, nothing else running), each for
-``--seconds``. From every run's metrics.jsonl (``--log-interval`` windows) it reads:
+Each configuration (B envs per worker, t_max, lr; optionally K, N and W below) is trained with
+real ``a3c2 train`` runs (a server and W worker processes, 2 unless given, one seed after another,
+nothing else running), each for ``--seconds``. From every run's metrics.jsonl (``--log-interval`` windows) it reads:
 
 - the env steps and seconds at which the sampled training return (the window's mean over its
   finished episodes) first reaches each of ``--targets``;
@@ -44,32 +44,35 @@ class RolloutConfig:
     lr: float
     accumulate: int = 1  # rollouts summed into one push (``--accumulate``)
     coalesce: int = 1  # queued pushes the server applies as one step (``--coalesce``)
+    workers: int = 2  # worker processes (``--workers``)
 
     @classmethod
     def parse(cls, text: str) -> "RolloutConfig":
-        """``BxT@LR``, then optionally ``+aK`` (accumulate K) and ``+cN`` (coalesce N): ``32x5@3e-3+a4``."""
+        """``BxT@LR``, then optionally ``+aK`` (accumulate K), ``+cN`` (coalesce N) and ``+wW`` (W workers,
+        default 2): ``32x5@3e-3+a4``, ``16x6@4e-3+w8+c8``."""
         try:
             head, *options = text.split("+")
             shape, lr = head.split("@")
             b, t = shape.split("x")
-            extra = {"a": 1, "c": 1}
+            extra = {"a": 1, "c": 1, "w": 2}
             for option in options:
                 if option[:1] not in extra:
                     raise ValueError(option)
                 extra[option[0]] = int(option[1:])
-            return cls(int(b), int(t), float(lr), extra["a"], extra["c"])
+            return cls(int(b), int(t), float(lr), extra["a"], extra["c"], extra["w"])
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not BxT@LR[+aK][+cN] (e.g. 32x5@3e-3+a4)") from None
+            raise argparse.ArgumentTypeError(f"{text!r} is not BxT@LR[+aK][+cN][+wW] (e.g. 32x5@3e-3+a4)") from None
 
     @property
     def key(self) -> str:
         extra = f"+a{self.accumulate}" if self.accumulate != 1 else ""
         extra += f"+c{self.coalesce}" if self.coalesce != 1 else ""
+        extra += f"+w{self.workers}" if self.workers != 2 else ""
         return f"{self.envs}x{self.t_max}@{self.lr:g}{extra}"
 
     def flags(self) -> list[str]:
         return ["--envs-per-worker", str(self.envs), "--t-max", str(self.t_max), "--lr", str(self.lr),
-                "--accumulate", str(self.accumulate), "--coalesce", str(self.coalesce)]
+                "--accumulate", str(self.accumulate), "--coalesce", str(self.coalesce), "--workers", str(self.workers)]
 
 
 def train(preset: str, cfg: RolloutConfig, seed: int, seconds: float, interval: float, out: Path) -> list[dict]:
@@ -102,6 +105,8 @@ def measure(lines: list[dict], targets: list[float]) -> dict:
         "return_at_s": {str(s): return_at(lines, s) for s in CHECK_TIMES},
         "env_steps_per_s": statistics.median(rates) if rates else None,
         "env_steps": lines[-1]["env_steps"],
+        # worker pushes per Adam step over the run (above 1 where the server coalesced)
+        "pushes_per_step": lines[-1].get("updates", 0) / max(lines[-1].get("version", 0), 1),
     }
 
 
@@ -112,7 +117,8 @@ def median_of(values):
 
 def summarize(runs: list[dict], targets: list[float]) -> dict:
     """Medians over seeds; a target some seed never reached is reported with how many did."""
-    row = {"env_steps_per_s": median_of(r["env_steps_per_s"] for r in runs)}
+    row = {"env_steps_per_s": median_of(r["env_steps_per_s"] for r in runs),
+           "pushes_per_step": median_of(r.get("pushes_per_step") for r in runs)}
     for t in targets:
         hits = [r["reach"][str(t)] for r in runs if r["reach"][str(t)] is not None]
         row[f"steps_to_{t:g}"] = median_of(h["env_steps"] for h in hits) if len(hits) == len(runs) else None
@@ -144,16 +150,18 @@ def fmt(value, kind: str) -> str:
         return f"{value / 1000:.0f}k"
     if kind == "rate":
         return f"{value / 1000:.1f}k"
+    if kind == "r2":
+        return f"{value:.2f}"
     return f"{value:.1f}"
 
 
 def markdown(rows: dict[str, dict], targets: list[float]) -> str:
-    head = ["config (BxT@lr)", "env-steps/s"]
+    head = ["config (BxT@lr)", "env-steps/s", "pushes a step"]
     head += [f"env steps to {t:g}" for t in targets] + [f"s to {t:g}" for t in targets]
     head += [f"return at {s} s" for s in CHECK_TIMES]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for key, row in rows.items():
-        cells = [key, fmt(row["env_steps_per_s"], "rate")]
+        cells = [key, fmt(row["env_steps_per_s"], "rate"), fmt(row.get("pushes_per_step"), "r2")]
         cells += [f"{fmt(row[f'steps_to_{t:g}'], 'steps')} ({row[f'reached_{t:g}']})" for t in targets]
         cells += [fmt(row[f"seconds_to_{t:g}"], "s") for t in targets]
         cells += [fmt(row[f"return_at_{s}"], "r") for s in CHECK_TIMES]

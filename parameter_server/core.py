@@ -67,9 +67,10 @@ class ParameterServerCore:
             verdicts = [self._admit(push, numbered) for push in pushes]
             taken = [(push, v) for push, v in zip(pushes, verdicts) if not isinstance(v, WireError)]
             if taken:
-                self._apply(summed_gradients([push.grads for push, _ in taken]), len(taken))
+                self.staleness_sum += sum(self._gradient_staleness(push) for push, _ in taken)
+                self._apply(summed_gradients([push.grads for push, _ in taken]),
+                            sum(push.gradients for push, _ in taken))
                 self.last_push = numbered
-                self.staleness_sum += sum(staleness for _, staleness in taken)
                 self.staleness_max = max(self.staleness_max, *(staleness for _, staleness in taken))
             return [self._reply(push, verdict) for push, verdict in zip(pushes, verdicts)]
 
@@ -81,7 +82,15 @@ class ParameterServerCore:
             self.rejected[error.code] += 1
             return error
         numbered[push.sender] = push.push_id
+        for member in push.members:
+            numbered[member.sender] = member.push_id
         return staleness
+
+    def _gradient_staleness(self, push: GradientPush) -> int:
+        """The staleness summed over the gradients a push carries (a relay's: one per member), so
+        ``staleness_mean`` is per worker gradient whatever the route."""
+        bases = [m.base_version for m in push.members] or [push.base_version]
+        return sum(self.version - base for base in bases)
 
     def _reply(self, push: GradientPush, verdict: int | WireError) -> PushReply:
         if isinstance(verdict, WireError):
@@ -102,6 +111,13 @@ class ParameterServerCore:
         is the last push id applied per sender, this batch's earlier pushes included."""
         if push.push_id <= numbered.get(push.sender, 0):
             raise WireError("duplicate", f"push {push.push_id} of {push.sender} was already applied")
+        # A relay's push is whole or nothing: one member applied before (by another route) refuses
+        # it all, so that no worker's gradient is applied twice (docs/SCALING.md, "Relays").
+        for member in push.members:
+            if member.push_id <= numbered.get(member.sender, 0):
+                raise WireError("duplicate", f"member push {member.push_id} of {member.sender} was already applied")
+            if member.base_version > self.version:
+                raise WireError("bad_version", f"member base version {member.base_version} is not one issued here")
         if push.base_version > self.version or push.base_version < 0:
             raise WireError("bad_version", f"base version {push.base_version} is not one this server issued")
         staleness = self.version - push.base_version

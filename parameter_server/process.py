@@ -50,6 +50,9 @@ class ParameterServerProcess:
         self.config_dict = cfg.to_dict()
         self.alive: frozenset[str] = frozenset()  # replaced whole, so the update thread reads it safely
         self.applied_by: Counter[str] = Counter()
+        self.relays_alive: frozenset[str] = frozenset()
+        self.relay_forwards: Counter[str] = Counter()  # relay id -> its pushes applied
+        self.relay_gradients: Counter[str] = Counter()  # relay id -> its workers' pushes those carried
         self.stats_rejected: Counter[str] = Counter()
         self.started = time.monotonic()
         self._last_log = self.started
@@ -98,6 +101,8 @@ class ParameterServerProcess:
                 (self._on_stats, str(sample.key_expr), sample.payload.to_bytes()))),
             s.liveliness().declare_subscriber(k.alive_workers, lambda sample: self.events.put(
                 (self._on_liveliness, sample.kind, str(sample.key_expr))), history=True),
+            s.liveliness().declare_subscriber(k.alive_relays, lambda sample: self.events.put(
+                (self._on_relay_liveliness, sample.kind, str(sample.key_expr))), history=True),
             s.liveliness().declare_token(k.alive_ps),
         ]
 
@@ -192,9 +197,17 @@ class ParameterServerProcess:
             if not reply.accepted:  # counted by the core
                 refuse(query, reply.error, reply.detail)
                 continue
-            self.applied_by[push.worker] += 1
+            self._count_applied(push)
             query.reply(self.keys.ps_update, protocol.push_reply(run, reply))
             answered.append(query)
+
+    def _count_applied(self, push: GradientPush) -> None:
+        """Per worker, whatever the route; a relay's push also counts for the relay."""
+        if push.members:
+            self.relay_forwards[push.worker] += 1
+            self.relay_gradients[push.worker] += len(push.members)
+        for worker in [m.worker for m in push.members] or [push.worker]:
+            self.applied_by[worker] += 1
 
     # --- events on the main thread ----------------------------------------------------------
     def _drain_events(self) -> None:
@@ -212,16 +225,22 @@ class ParameterServerProcess:
         self.core.follow_progress(self.log.env_steps)
 
     def _on_liveliness(self, kind: zenoh.SampleKind, key: str) -> None:
-        try:
-            worker = self.keys.worker_of(key)
-        except ValueError:
-            return
-        if kind == zenoh.SampleKind.PUT and worker not in self.alive:
-            self.alive = self.alive | {worker}
-            self.say(f"worker {worker} joined ({len(self.alive)} alive)")
-        elif kind == zenoh.SampleKind.DELETE and worker in self.alive:
-            self.alive = self.alive - {worker}
-            self.say(f"worker {worker} left ({len(self.alive)} alive)")
+        with contextlib.suppress(ValueError):  # a key that names no worker
+            self.alive = self._membership(self.alive, kind, self.keys.worker_of(key), "worker")
+
+    def _on_relay_liveliness(self, kind: zenoh.SampleKind, key: str) -> None:
+        with contextlib.suppress(ValueError):
+            self.relays_alive = self._membership(self.relays_alive, kind, self.keys.relay_of(key), "relay")
+
+    def _membership(self, members: frozenset[str], kind: zenoh.SampleKind, name: str, what: str) -> frozenset[str]:
+        """``members`` after a liveliness change of ``name``, said once per join and per leave."""
+        if kind == zenoh.SampleKind.PUT and name not in members:
+            members = members | {name}
+            self.say(f"{what} {name} joined ({len(members)} alive)")
+        elif kind == zenoh.SampleKind.DELETE and name in members:
+            members = members - {name}
+            self.say(f"{what} {name} left ({len(members)} alive)")
+        return members
 
     # --- metrics, status, checkpoints -------------------------------------------------------
     def _flush(self) -> None:
@@ -245,6 +264,12 @@ class ParameterServerProcess:
         write_checkpoint(self.out, self.core, {**self.log.counters(), **self.core.bookkeeping()})
         self._last_ckpt_updates = self.core.updates_applied
 
+    def _relay_status(self) -> dict:
+        alive = self.relays_alive
+        return {r: {"alive": r in alive, "forwards_applied": self.relay_forwards.get(r, 0),
+                    "pushes_applied": self.relay_gradients.get(r, 0)}
+                for r in sorted(alive | set(self.relay_forwards))}
+
     def status(self) -> dict:
         counters = self.core.counters()
         line = self.log.last_line
@@ -262,6 +287,7 @@ class ParameterServerProcess:
             "staleness_max": counters["staleness_max"],
             "workers_alive": len(alive),
             "workers": workers,
+            "relays": self._relay_status(),
             "env_steps": self.log.env_steps,
             "agent_steps": self.log.agent_steps,
             "episodes": self.log.episodes,

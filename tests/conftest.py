@@ -28,7 +28,7 @@ TIERS = {
         test_comm_gradient test_continuous_spread test_dependencies test_deploy_agent_node
         test_deploy_inbox test_doc_links test_env_contract test_env_mpe test_env_traffic test_fast_paths
         test_fig12 test_kumaraswamy_head test_layering test_lint test_mpe2_contract
-        test_own_env_pettingzoo test_reference_anchor test_results_records test_returns test_rollout
+        test_own_env_pettingzoo test_reference_anchor test_relay_core test_results_records test_returns test_rollout
         test_run_dir test_sample_efficiency test_seeding test_server_coalesce test_server_core test_team
         test_wire""",
     "integration": """
@@ -39,16 +39,17 @@ TIERS = {
     "system": """
         test_cli_config_file test_cli_train test_deploy_cli test_deploy_launch test_deploy_processes
         test_distributed_checkpoint test_distributed_coalesce test_distributed_faults test_distributed_network
-        test_distributed_requests test_distributed_train test_env_pursuit test_hostile_server test_learning
-        test_lr_schedule test_mpe_tag_duel test_netns_deploy test_netns_training test_own_env test_plot
-        test_presets test_readme test_render test_spread_collisions_by_step""",
+        test_distributed_relay test_distributed_requests test_distributed_train test_env_pursuit
+        test_hostile_server test_learning test_lr_schedule test_mpe_tag_duel test_netns_deploy test_netns_relay
+        test_netns_training test_own_env test_plot test_presets test_readme test_render
+        test_spread_collisions_by_step""",
 }
 TIER_OF = {name: tier for tier, names in TIERS.items() for name in names.split()}
 TIER_RANK = {"system": 0, "integration": 1, "unit": 2}
 # The files that take longest (over 30 s alone on 2 cores, a profile of 2026-12-24), started first
 # so that the two processes end together rather than one waiting on a long file collected last.
-LONGEST_FIRST = ("test_netns_deploy", "test_netns_training", "test_deploy_processes", "test_mpe_native",
-                 "test_distributed_network")
+LONGEST_FIRST = ("test_netns_deploy", "test_netns_training", "test_netns_relay", "test_deploy_processes",
+                 "test_mpe_native", "test_distributed_network")
 
 
 def pytest_configure(config):

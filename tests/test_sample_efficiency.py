@@ -58,7 +58,9 @@ def test_configs_parse_and_a_bad_one_says_the_form():
     assert se.RolloutConfig.parse("32x5@3e-3") == se.RolloutConfig(32, 5, 3e-3)
     four = se.RolloutConfig.parse("64x6@4e-3+a4+c8")
     assert four == se.RolloutConfig(64, 6, 4e-3, accumulate=4, coalesce=8) and four.key == "64x6@0.004+a4+c8"
-    assert four.flags()[-4:] == ["--accumulate", "4", "--coalesce", "8"]
+    assert four.flags()[-6:] == ["--accumulate", "4", "--coalesce", "8", "--workers", "2"]
+    many = se.RolloutConfig.parse("16x6@4e-3+w8+c8")
+    assert (many.workers, many.coalesce, many.key) == (8, 8, "16x6@0.004+c8+w8")
     assert se.RolloutConfig.parse("64x6@4e-3").key == "64x6@0.004"
     with pytest.raises(Exception, match="BxT@LR"):
         se.RolloutConfig.parse("32-5")

@@ -11,7 +11,7 @@ import pytest
 from a3c2.wire import codec as wire
 from a3c2.wire.codec import WireError
 from a3c2.wire.protocol import training
-from a3c2.wire.service import GradientPush, PushReply, Snapshot
+from a3c2.wire.service import GradientPush, Member, PushReply, Snapshot
 
 RUN = "run1"
 SHAPES = [(), (0,), (3,), (2, 0, 4), (2, 3), (1, 2, 3, 4)]
@@ -280,6 +280,42 @@ def test_a_push_reads_back_as_the_worker_made_it(want_params):
         "w7", "0123abcd", 5, 2, want_params)
     assert got.sender == "w7/0123abcd"
     assert as_bytes(got.grads) == as_bytes(grads)
+
+
+MEMBERS = (Member("w1", "aa", 3, 4), Member("w2", "bb", 9, 2))
+
+
+def test_a_relay_push_reads_back_with_its_members_and_a_workers_push_has_none():
+    relayed = GradientPush("relay-a", "cafe", 1, 2, team_arrays(), True, MEMBERS)
+    got = training.decode_push(training.encode_push(RUN, relayed), RUN, 1 << 20, training.group_layouts(TEAM))
+    assert got.members == MEMBERS and got.gradients == 2
+    assert [m.sender for m in got.members] == ["w1/aa", "w2/bb"]
+    plain = training.encode_push(RUN, GradientPush("w7", "0123abcd", 5, 2, team_arrays()))
+    assert "members" not in msgpack.unpackb(plain, raw=False)  # a worker's bytes are what they were
+    assert training.decode_push(plain, RUN, 1 << 20, training.group_layouts(TEAM)).gradients == 1
+
+
+@pytest.mark.parametrize("members", [
+    "w1",  # not a list
+    [],  # a relay push carries at least one
+    [["w1", "aa", 3]],  # three fields of four
+    [["w/1", "aa", 3, 2]],  # a worker id that is no key chunk
+    [["w1", "", 3, 2]],  # an empty incarnation
+    [["w1", "aa", 0, 2]],  # push ids start at 1
+    [["w1", "aa", 3, "2"]],  # a base version that is no int
+    [["w1", "aa", 3, 2], ["w1", "aa", 4, 2]],  # one sender twice
+    [["w1", "aa", 3, 3]],  # the push's base version (2) is not the oldest member's
+    [[f"w{i}", "aa", 1, 2] for i in range(training.MAX_MEMBERS + 1)],  # too many
+], ids=["not-a-list", "empty", "three-fields", "bad-worker", "no-incarnation", "push-id-0", "string-version",
+        "sender-twice", "base-not-oldest", "too-many"])
+def test_hostile_members_are_malformed(members):
+    body = msgpack.unpackb(training.encode_push(RUN, GradientPush("r", "cafe", 1, 2, team_arrays(), True, MEMBERS)),
+                           raw=False)
+    body["members"] = members
+    payload = msgpack.packb(body, use_bin_type=True)
+    with pytest.raises(WireError) as raised:
+        training.decode_push(payload, RUN, 1 << 24, training.group_layouts(TEAM))
+    assert raised.value.code == "malformed"
 
 
 def test_a_push_reply_reads_back_with_its_staleness_and_parameters():

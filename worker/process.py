@@ -55,13 +55,13 @@ def open_worker_session(connect: list[str], config_file: str | None, stop: threa
 
 def run_worker(session: zenoh.Session, run: str, worker_id: str, stop: threading.Event,
                envs_per_worker: int | None = None, seed: int | None = None, quiet_until: float = 0.0,
-               accumulate: int | None = None) -> str:
+               accumulate: int | None = None, relay: str | None = None) -> str:
     """Train until told to stop; returns why it stopped."""
     keys = RunKeys(run)
     say = say_on_stderr(worker_id)
     token = session.liveliness().declare_token(keys.alive_worker(worker_id))
     stop_sub = session.declare_subscriber(keys.ctl_stop, lambda sample: _on_stop(sample, run, stop))
-    service = ZenohParameterService(session, run, worker_id, stop, say, quiet_until)
+    service = ZenohParameterService(session, run, worker_id, stop, say, quiet_until, relay)
 
     def configure(config: dict) -> tuple[Config, int]:
         cfg = worker_config(config, envs_per_worker, accumulate)

@@ -55,9 +55,16 @@ class ServerWait:
 
 
 class ZenohParameterService:
+    """With ``relay`` the worker pushes to and fetches from that relay (``a3c2 relay``), and asks
+    the server itself whenever nobody answers there: a killed relay costs its workers the pushes
+    it held, not the run (the server's numbering refuses any of them it already applied)."""
+
     def __init__(self, session: zenoh.Session, run: str, worker_id: str, stop: threading.Event,
-                 say: Callable[[str], None], quiet_until: float = 0.0):
+                 say: Callable[[str], None], quiet_until: float = 0.0, relay: str | None = None):
         self.session, self.keys, self.worker_id, self.stop = session, RunKeys(run), worker_id, stop
+        via = [] if relay is None else [(self.keys.relay_update(relay), self.keys.relay_params(relay))]
+        self.update_keys = [key for key, _ in via] + [self.keys.ps_update]
+        self.params_keys = [key for _, key in via] + [self.keys.ps_params]
         self.version = 0
         self.refused: Counter[str] = Counter()
         self.say = say
@@ -89,7 +96,7 @@ class ZenohParameterService:
         if self._shapes is None:  # a reply's parameters could not be checked against the team
             raise RuntimeError("push before connect")
         payload = protocol.encode_push(self.keys.run, push)  # the same bytes on every retry
-        reply = self._ask(self.keys.ps_update, payload, PUSH_TIMEOUT_S, "ps/update",
+        reply = self._ask(self.update_keys, payload, PUSH_TIMEOUT_S, "ps/update",
                           lambda data: protocol.decode_push_reply(data, self.keys.run, self._shapes))
         if reply is None:
             return PushReply(False, self.version, stop=True)
@@ -104,7 +111,7 @@ class ZenohParameterService:
 
     def _fetch(self, decode: Callable[[bytes], protocol.ParamsReply]) -> protocol.ParamsReply:
         while True:
-            reply = self._ask(self.keys.ps_params, None, FETCH_TIMEOUT_S, "ps/params", decode)
+            reply = self._ask(self.params_keys, None, FETCH_TIMEOUT_S, "ps/params", decode)
             if isinstance(reply, protocol.Refusal):
                 self.server.wait(f"ps/params refused: {reply.code}: {reply.detail}")
                 continue
@@ -118,27 +125,31 @@ class ZenohParameterService:
             return reply
 
     # --- waiting and refusals ----------------------------------------------------------------
-    def _ask(self, key: str, payload: bytes | None, timeout: float, name: str,
+    def _ask(self, keys: list[str], payload: bytes | None, timeout: float, name: str,
              decode_reply: Callable[[bytes], object]):
         """The first reply that decodes (``decode_reply``'s, or a ``Refusal``); None once stopped.
-        While nobody answers, or a reply does not decode, it waits a backoff step and sends the
-        same bytes again (for a push the server's dedup makes that safe). A reply counts as the
-        server's answer (``ServerWait.answered``) only once it has decoded: the caller says so."""
+        Each round asks ``keys`` in order (a relay's, then the server's) until one answers; while
+        none does, or no reply decodes, it waits a backoff step and sends the same bytes again (for
+        a push the server's dedup makes that safe). A reply counts as the server's answer
+        (``ServerWait.answered``) only once it has decoded: the caller says so."""
         while not self.stop.is_set():
-            try:
-                result = query(self.session, key, payload, timeout)
-            except TransportError as error:
-                self.server.wait(str(error))
-                continue
-            if result.timed_out:
-                self.server.wait(f"no answer on {key}")
-                continue
-            try:
-                if not result.ok:
-                    return protocol.decode_refusal(result.payload, self.keys.run)
-                return decode_reply(result.payload)
-            except WireError as error:
-                self.server.wait(f"unreadable reply on {name}: {error}")
+            why = ""
+            for key in keys:
+                try:
+                    result = query(self.session, key, payload, timeout)
+                except TransportError as error:
+                    why = str(error)
+                    continue
+                if result.timed_out:
+                    why = f"no answer on {key}"
+                    continue
+                try:
+                    if not result.ok:
+                        return protocol.decode_refusal(result.payload, self.keys.run)
+                    return decode_reply(result.payload)
+                except WireError as error:
+                    why = f"unreadable reply on {name}: {error}"
+            self.server.wait(why)
         return None
 
     def _refused(self, refusal: protocol.Refusal) -> PushReply:

@@ -28,6 +28,7 @@ LAZY_COMMANDS = {
     "deploy": "a3c2.cli.deploy:deploy",
     "server": "a3c2.cli.server:server",
     "worker": "a3c2.cli.worker:worker",
+    "relay": "a3c2.cli.relay:relay",
     "status": "a3c2.cli.status:status",
 }
 

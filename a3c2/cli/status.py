@@ -41,6 +41,8 @@ def describe(run: str, s: dict) -> str:
     refusals = ", ".join(f"{code} {n}" for code, n in sorted(rejected.items()))
     workers = ", ".join(f"{w} ({'alive' if info['alive'] else 'gone'}, {info['updates_applied']} updates)"
                         for w, info in sorted(s.get("workers", {}).items()))
+    relays = ", ".join(f"{r} ({'alive' if info['alive'] else 'gone'}, {info['forwards_applied']} forwards of "
+                       f"{info['pushes_applied']} pushes)" for r, info in sorted((s.get("relays") or {}).items()))
     ret = s.get("return_mean")
     cap = f"of {s['max_steps']:,}" if s["max_steps"] else "(no step cap)"
     lines = [
@@ -50,6 +52,7 @@ def describe(run: str, s: dict) -> str:
         f"env steps {s['env_steps']:,} {cap}, {s['episodes']:,} episodes"
         + (f", return {ret:.3f}" if ret is not None else ""),
         f"workers alive {s['workers_alive']}" + (f": {workers}" if workers else ""),
+        *([f"relays: {relays}"] if relays else []),
         f"rates: {_rate(s.get('env_steps_per_s'))} env steps/s, {_rate(s.get('updates_per_s'))} updates/s; "
         f"staleness mean {s['staleness_mean']:.2f}, max {s['staleness_max']}",
     ]

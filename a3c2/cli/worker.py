@@ -35,13 +35,16 @@ def default_worker_id() -> str:
 @click.option("--accumulate", type=click.IntRange(min=1), default=None, metavar="K",
               help="sum K rollouts' gradients, computed on the same parameters, into one push (default: the run's)")
 @click.option("--seed", type=int, default=None, help="seed (default: the run's seed + a number from the id)")
+@click.option("--relay", default=None, metavar="ID",
+              help="push through the relay ID (a3c2 relay) and ask the server itself while it does not answer")
 @click.option("--quiet-start", type=click.FloatRange(min=0), default=0.0, metavar="SECONDS",
               help="say nothing of a server that does not answer in the first SECONDS (one starting beside it)")
-def worker(run, connect, zenoh_config, worker_id, envs_per_worker, accumulate, seed, quiet_start):
+def worker(run, connect, zenoh_config, worker_id, envs_per_worker, accumulate, seed, relay, quiet_start):
     """Act in B environments, push gradients to the run's server, receive its parameters."""
     run = checked_run_name(run)
     with user_errors(ValueError):
         worker_id = validate_name(worker_id or default_worker_id(), "worker id")
+        relay = None if relay is None else validate_name(relay, "relay id")
     stop = threading.Event()
     install_stop_signals(lambda _reason: stop.set())
     say = say_on_stderr(worker_id)
@@ -53,7 +56,7 @@ def worker(run, connect, zenoh_config, worker_id, envs_per_worker, accumulate, s
         return
     with session:
         try:
-            reason = run_worker(session, run, worker_id, stop, envs_per_worker, seed, quiet_until, accumulate)
+            reason = run_worker(session, run, worker_id, stop, envs_per_worker, seed, quiet_until, accumulate, relay)
         except (ConfigError, UnknownEnvError) as e:
             raise UserError(f"the server's config does not fit this worker: {e}") from None
     say(f"stopped ({reason})")

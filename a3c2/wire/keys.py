@@ -37,6 +37,7 @@ class RunKeys:
         self.stats_all = self._key("stats", "**")
         self.alive_ps = self._key("alive", "ps")
         self.alive_workers = self._key("alive", "worker", "*")
+        self.alive_relays = self._key("alive", "relay", "*")
         self.alive_world = self._key("alive", "world")
         self.alive_agents = self._key("alive", "agent", "*")
         self.deploy_act_all = self._key("deploy", "act", "*")
@@ -51,6 +52,20 @@ class RunKeys:
 
     def alive_worker(self, worker: str | int) -> str:
         return self._key("alive", "worker", validate_name(worker, "worker id"))
+
+    def relay_update(self, relay: str) -> str:
+        """A relay's ``ps/update``: the workers behind it push there (``a3c2 worker --relay``)."""
+        return self._key("relay", validate_name(relay, "relay id"), "update")
+
+    def relay_params(self, relay: str) -> str:
+        return self._key("relay", validate_name(relay, "relay id"), "params")
+
+    def alive_relay(self, relay: str) -> str:
+        return self._key("alive", "relay", validate_name(relay, "relay id"))
+
+    def relay_of(self, key: str) -> str:
+        """The relay id in an ``alive/relay/<id>`` key."""
+        return self._last_chunk(str(key), ("alive", "relay"))
 
     def alive_agent(self, agent: str) -> str:
         return self._key("alive", "agent", validate_name(agent, "agent name"))

@@ -43,6 +43,21 @@ class Snapshot:
 
 
 @dataclass(frozen=True)
+class Member:
+    """One worker push inside a relay's forwarded push: who made it and on which version, so the
+    server numbers it as if it had come directly (a push is never applied twice, whatever the route)."""
+
+    worker: str
+    incarnation: str
+    push_id: int
+    base_version: int
+
+    @property
+    def sender(self) -> str:
+        return f"{self.worker}/{self.incarnation}"
+
+
+@dataclass(frozen=True)
 class GradientPush:
     """One worker's gradients. ``worker`` is the worker's id (a key chunk, what ``status``
     counts updates by), ``incarnation`` the process of it that pushed: push ids restart at 1
@@ -54,11 +69,19 @@ class GradientPush:
     base_version: int  # the parameter version the gradients were computed on
     grads: Arrays
     want_params: bool = True  # the reply should carry the new parameters (push + sync in one)
+    # A relay's push (``a3c2 relay``): ``grads`` is the sum of these workers' pushes, ``worker`` the
+    # relay's id and ``base_version`` the oldest of theirs. Empty for a worker's own push.
+    members: tuple[Member, ...] = ()
 
     @property
     def sender(self) -> str:
         """What pushes are numbered by: ``<worker>/<incarnation>`` (the checkpoint's ``last_push`` keys)."""
         return f"{self.worker}/{self.incarnation}"
+
+    @property
+    def gradients(self) -> int:
+        """How many workers' gradients this push carries (what ``updates_applied`` counts)."""
+        return len(self.members) or 1
 
 
 @dataclass(frozen=True)

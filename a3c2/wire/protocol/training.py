@@ -15,11 +15,12 @@ from a3c2.algo.episode_stats import EpisodeStats
 from a3c2.wire import codec as wire
 from a3c2.wire.codec import GroupLayout, WireError
 from a3c2.wire.keys import validate_name
-from a3c2.wire.service import Arrays, GradientPush, PushReply, Shapes, Snapshot, WorkerReport
+from a3c2.wire.service import Arrays, GradientPush, Member, PushReply, Shapes, Snapshot, WorkerReport
 
 PUSH, PUSH_REPLY, PARAMS, STATUS, STATS, ERROR = "push", "push_reply", "params", "status", "stats", "error"
 
 MAX_INCARNATION_CHARS = 64
+MAX_MEMBERS = 4096  # worker pushes one relay push may carry
 MAX_STATS_BYTES = 1 << 20
 MAX_REPLY_BYTES = 1 << 30
 MAX_STATUS_BYTES = 1 << 24
@@ -41,6 +42,7 @@ def group_layouts(expected: Shapes) -> dict[str, GroupLayout]:
 
 def encode_push(run: str, push: GradientPush) -> bytes:
     flats, _ = wire.flatten_groups(push.grads)
+    members = {"members": [[m.worker, m.incarnation, m.push_id, m.base_version] for m in push.members]}
     return wire.encode_message(PUSH, run, {
         "worker": push.worker,
         "incarnation": push.incarnation,
@@ -48,6 +50,7 @@ def encode_push(run: str, push: GradientPush) -> bytes:
         "base_version": push.base_version,
         "want_params": push.want_params,
         "flat_grads": {group: wire.encode_array(flat) for group, flat in flats.items()},
+        **(members if push.members else {}),  # a worker's push is byte for byte what it was before relays
     })
 
 
@@ -55,17 +58,44 @@ def decode_push(data: bytes, run: str, max_bytes: int, layouts: dict[str, GroupL
     """The push of a ps/update payload, exactly as the worker made it."""
     message = wire.decode_message(data, PUSH, run, max_bytes)
     worker = _name(message, "worker")
-    incarnation = wire.typed(message, "incarnation", str)
-    if not 0 < len(incarnation) <= MAX_INCARNATION_CHARS:
-        raise WireError("malformed", f"incarnation must be 1 to {MAX_INCARNATION_CHARS} characters")
+    incarnation = _incarnation(wire.typed(message, "incarnation", str))
     push_id = wire.count(message, "push_id", minimum=1)
     base_version = wire.typed(message, "base_version", int)
     want_params = wire.typed(message, "want_params", bool)
     flats = wire.typed(message, "flat_grads", dict)
+    members = _members(message, base_version) if "members" in message else ()
     # Decoded arrays are read-only views of the payload; torch wants gradients it may write, so
     # each buffer is copied once here (the in-process path hands the core fresh arrays too).
     grads = wire.unflatten_groups({g: wire.decode_array(a).copy() for g, a in flats.items()}, layouts)
-    return GradientPush(worker, incarnation, push_id, base_version, grads, want_params)
+    return GradientPush(worker, incarnation, push_id, base_version, grads, want_params, members)
+
+
+def _incarnation(text: str) -> str:
+    if not 0 < len(text) <= MAX_INCARNATION_CHARS:
+        raise WireError("malformed", f"incarnation must be 1 to {MAX_INCARNATION_CHARS} characters")
+    return text
+
+
+def _members(message: dict, base_version: int) -> tuple[Member, ...]:
+    """A relay push's members: 1 to MAX_MEMBERS distinct senders, each [worker, incarnation,
+    push_id, base_version]; the push's own base version is the oldest of theirs."""
+    entries = wire.typed(message, "members", list)
+    if not 0 < len(entries) <= MAX_MEMBERS:
+        raise WireError("malformed", f"members must hold 1 to {MAX_MEMBERS} pushes")
+    members = tuple(_member(entry) for entry in entries)
+    if len({m.sender for m in members}) != len(members):
+        raise WireError("malformed", "a relay push holds at most one push per sender")
+    if min(m.base_version for m in members) != base_version:
+        raise WireError("malformed", "a relay push's base_version must be the oldest of its members'")
+    return members
+
+
+def _member(entry) -> Member:
+    if not isinstance(entry, list) or len(entry) != 4:
+        raise WireError("malformed", "a member must be [worker, incarnation, push_id, base_version]")
+    fields = dict(zip(("worker", "incarnation", "push_id", "base_version"), entry))
+    return Member(_name(fields, "worker"), _incarnation(wire.typed(fields, "incarnation", str)),
+                  wire.count(fields, "push_id", minimum=1), wire.typed(fields, "base_version", int))
 
 
 def _name(message: dict, field: str) -> str:

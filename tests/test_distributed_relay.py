@@ -4,7 +4,9 @@ worker and per relay, a killed relay costs the run nothing (its workers ask the 
 until it is back), hostile input to the relay's keys is refused there, and the run's stop ends
 everyone."""
 
+import re
 import signal
+import subprocess
 
 import msgpack
 
@@ -13,7 +15,7 @@ from a3c2.wire.codec import header
 from a3c2.wire.keys import RunKeys
 from a3c2.wire.protocol.training import encode_push
 from a3c2.wire.service import GradientPush, Member
-from tests.cli_process import START_TIMEOUT_S, wait_for
+from tests.cli_process import A3C2, START_TIMEOUT_S, wait_for
 from tests.distributed_fixtures import Client, free_endpoint, unique_run, worker_updates
 
 RUN_FOREVER = ["--max-steps", "1000000000"]
@@ -48,6 +50,9 @@ def test_workers_behind_a_relay_train_and_carry_on_when_it_is_killed(processes):
         assert 1 <= r["forwards_applied"] <= r["pushes_applied"]
         assert through["workers_alive"] == 2  # the workers' liveliness crosses the relay
         assert through["env_steps"] > 0  # and their statistics
+        shown = subprocess.run([*A3C2, "status", "--run", run, "--connect", server_end], capture_output=True,
+                               text=True, timeout=60)
+        assert shown.returncode == 0 and re.search(r"relays: r1 \(alive, \d+ forwards of \d+ pushes\)", shown.stdout)
 
         relay.signal(signal.SIGKILL)
         relay.wait(10)

@@ -18,17 +18,16 @@ from typing import Callable
 
 import zenoh
 
+from a3c2.wire.asking import ServerWait, ask
 from a3c2.wire.codec import WireError
 from a3c2.wire.keys import RunKeys
 from a3c2.wire.protocol import training as protocol
 from a3c2.wire.protocol.control import is_stop
 from a3c2.wire.service import GradientPush, PushReply
-from a3c2.wire.transport import TransportError, query
 from parameter_server.relay_core import RelayCore
 from parameter_server.request_batches import RequestBatches
 
 UPSTREAM_TIMEOUT_S = 30.0  # as a worker's push: the server may be busy with other relays
-BACKOFF_FIRST_S, BACKOFF_MAX_S = 0.1, 2.0
 STOPPED_ANSWER_S = 3.0  # after the stop, how long the relay still tells its workers so
 
 
@@ -39,6 +38,7 @@ class RelayProcess:
         self.say = say or (lambda text: print(f"relay {relay_id}: {text}", file=sys.stderr, flush=True))
         self.requests: queue.Queue = queue.Queue()
         self.stop = threading.Event()  # told to stop: the run is over, or a signal
+        self.server = ServerWait(self.say, self.stop)  # backoff and one line per outage, as a worker's
         self.stopping = False  # the server said the run is over: every push is answered so
         self.core: RelayCore | None = None
         self.layouts, self.limit_bytes = {}, 0  # the team's, once the server has answered
@@ -183,30 +183,12 @@ class RelayProcess:
                               lambda data: protocol.decode_params_reply(data, self.keys.run, expected))
             if not isinstance(reply, protocol.Refusal):
                 return reply
-            self.stop.wait(BACKOFF_MAX_S)
+            self.server.wait(f"ps/params refused: {reply.code}: {reply.detail}")
 
     def _ask(self, key: str, payload: bytes | None, decode):
-        delay, announced = BACKOFF_FIRST_S, False
-        while not self.stop.is_set():
-            try:
-                result = query(self.session, key, payload, UPSTREAM_TIMEOUT_S)
-            except TransportError as error:
-                result, why = None, str(error)
-            else:
-                why = f"no answer on {key}" if result.timed_out else ""
-            if result is not None and not result.timed_out:
-                try:
-                    answer = decode(result.payload) if result.ok else protocol.decode_refusal(result.payload,
-                                                                                              self.keys.run)
-                except WireError as error:
-                    why = f"unreadable reply on {key}: {error}"
-                else:
-                    if announced:
-                        self.say("reached the parameter server again")
-                    return answer
-            if not announced:
-                self.say(f"waiting for the parameter server ({why}); retrying")
-                announced = True
-            self.stop.wait(delay)
-            delay = min(delay * 2, BACKOFF_MAX_S)
-        return None
+        """The worker's loop (``a3c2.wire.asking.ask``) on the server's one key; None once stopped."""
+        answer = ask(self.session, self.keys.run, [key], payload, UPSTREAM_TIMEOUT_S, key, decode, self.stop,
+                     self.server)
+        if answer is not None:
+            self.server.answered()
+        return answer

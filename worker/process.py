@@ -18,11 +18,12 @@ import zenoh
 
 from a3c2.algo.seeding import id_stream, stream_seed
 from a3c2.config import Config, ConfigError
+from a3c2.wire.asking import ServerWait
 from a3c2.wire.keys import RunKeys
 from a3c2.wire.protocol.control import is_stop
 from a3c2.wire.transport import TransportError, is_refusal, open_session
 from worker.loop import WorkerLoop
-from worker.zenoh_service import ServerWait, StopRequested, ZenohParameterService
+from worker.zenoh_service import StopRequested, ZenohParameterService
 
 CONNECT_TIMEOUT_S = 2.0
 

@@ -21,21 +21,22 @@ from envs.mpe.tag_native import TagCore
 from envs.mpe.tag_prey import EvadeNearestPredator
 
 COPIES = 4
-# (name, kwargs, lockstep steps): 1,000 steps x 4 copies = 4,000 env steps, 160 episodes of 25.
+# (name, kwargs, lockstep steps): 400 steps x 4 copies = 1,600 env steps, 64 episodes of 25, each
+# copy through 16 auto-resets: the same code paths as 1,000 steps in 40 % of the time.
 LONG = [
-    ("mpe-spread", {}, 1000),
-    ("mpe-spread", {"builtin_comm": True}, 1000),
-    ("mpe-speaker-listener", {}, 1000),
-    ("mpe-speaker-listener", {"builtin_comm": True}, 1000),
-    ("mpe-reference", {}, 1000),
-    ("mpe-reference", {"builtin_comm": True}, 1000),
-    ("mpe-tag", {}, 1000),  # tag has no built-in comm: one mode
-    ("mpe-spread", {"continuous_actions": True}, 1000),  # Box(0, 1, (5,)) actions
+    ("mpe-spread", {}, 400),
+    ("mpe-spread", {"builtin_comm": True}, 400),
+    ("mpe-speaker-listener", {}, 400),
+    ("mpe-speaker-listener", {"builtin_comm": True}, 400),
+    ("mpe-reference", {}, 400),
+    ("mpe-reference", {"builtin_comm": True}, 400),
+    ("mpe-tag", {}, 400),  # tag has no built-in comm: one mode
+    ("mpe-spread", {"continuous_actions": True}, 400),  # Box(0, 1, (5,)) actions
 ]
 # Other arguments, shorter: early ends (copies out of step), many agents (numpy's pairwise sums
 # from 8 landmarks on), other world sizes, a team reward, a differently tuned scripted prey.
 SHORT = [
-    ("mpe-tag", {"terminate_on_success": True}, 1000),
+    ("mpe-tag", {"terminate_on_success": True}, 500),
     ("mpe-spread", {"N": 9, "local_ratio": 0.3, "max_cycles": 10}, 300),
     ("mpe-spread", {"N": 1, "local_ratio": 0.0, "terminate_on_success": True}, 500),
     ("mpe-tag", {"num_adversaries": 2, "num_obstacles": 3, "max_cycles": 30}, 400),

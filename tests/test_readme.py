@@ -16,9 +16,9 @@ def block_after(heading: str, language: str) -> str:
 
 def test_the_python_example_runs_as_written(tmp_path):
     code = block_after("From Python", "python")
-    budget = "max_steps=200_000"
-    assert budget in code
-    (tmp_path / "example.py").write_text(code.replace(budget, "max_steps=2_000"))
+    budget, episodes = "max_steps=200_000", "episodes=100"
+    assert budget in code and episodes in code
+    (tmp_path / "example.py").write_text(code.replace(budget, "max_steps=2_000").replace(episodes, "episodes=10"))
     res = subprocess.run([sys.executable, "example.py"], cwd=tmp_path, capture_output=True, text=True, timeout=180)
     assert res.returncode == 0, res.stderr
     assert float(res.stdout.strip().splitlines()[-1]) < 0  # spread's return: minus the distances

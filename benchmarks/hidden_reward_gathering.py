@@ -136,6 +136,16 @@ def play_scripted(episodes: int, seed: int) -> dict:
 COLUMNS = [("return", "greedy return", 2), ("found", "found", 3), ("apart_mean", "apart at the find", 2),
            ("late_mean", "steps late", 2), ("on_time", "on time", 3), ("on_cell_3", "on the cell, step 3", 2),
            ("on_cell_5", "on the cell, step 5", 2), ("everyone_on_cell", "everyone on it", 3)]
+# When in training the runs part ways: the sampled training return (metrics.jsonl) over the 1M env
+# steps before each of these.
+MILESTONES = (6_000_000, 12_000_000, 18_000_000)
+
+
+def training_return_at(run_dir: Path, env_steps: int, window: int = 1_000_000) -> float | None:
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    near = [r["return_mean"] for r in rows if env_steps - window < r.get("env_steps", -1) <= env_steps
+            and r.get("return_mean") is not None]
+    return float(np.mean(near)) if near else None
 
 
 def record_row(row: dict) -> dict:
@@ -153,9 +163,11 @@ def results_record(table: dict, args, command: str) -> dict:
     runs = []
     for run in args.runs:
         cfg = load_run(run)[0]
-        runs.append({"seed": cfg.train.seed, **record_row(table[str(run)]), "note": str(run)})
+        at = {f"train_{m // 1_000_000}M": training_return_at(run, m) for m in MILESTONES}
+        runs.append({"seed": cfg.train.seed, **at, **record_row(table[str(run)]), "note": str(run)})
+    trained = [(f"train_{m // 1_000_000}M", f"training return at {m // 1_000_000}M", 1) for m in MILESTONES]
     return {"name": "hidden-reward-gathering", "what": __doc__.splitlines()[0],
-            "columns": [{"key": k, "label": label, "digits": d} for k, label, d in COLUMNS],
+            "columns": [{"key": k, "label": label, "digits": d} for k, label, d in trained + COLUMNS],
             "groups": {"scripted": {"label": "scripted team", **where, "runs": [record_row(table["scripted team"])]},
                        "learned": {"label": "preset (CC = 20)", **where, "runs": runs}}}
 

@@ -1,6 +1,7 @@
 """benchmarks/hidden_reward_gathering.py: the gather phase of one scripted episode, read against
 hand-counted positions and against the env's own rewards."""
 
+import json
 from types import SimpleNamespace
 
 import hidden_reward_gathering as gathering  # benchmarks/ is on pytest's pythonpath (pyproject.toml)
@@ -56,4 +57,12 @@ def test_the_record_renders_as_a_results_table():
     rec = gathering.results_record(table, args, "python benchmarks/hidden_reward_gathering.py --episodes 1")
     assert all(key in rec["groups"]["scripted"] for key in results.REQUIRED)
     rendered = results.runs_table(rec, {"machines": {"machines": []}})
-    assert "| scripted team | – | 52.00 | 1.000 | 4.00 | 0.50 | 0.500 | 2.00 | 3.00 | 1.000 |" in rendered
+    assert "| scripted team | – | – | – | – | 52.00 | 1.000 | 4.00 | 0.50 | 0.500 | 2.00 | 3.00 | 1.000 |" in rendered
+
+
+def test_the_training_return_at_a_milestone_is_the_mean_of_the_million_steps_before_it(tmp_path):
+    rows = [{"env_steps": 4_900_000, "return_mean": 99.0}, {"env_steps": 5_200_000, "return_mean": 10.0},
+            {"env_steps": 6_000_000, "return_mean": 20.0}, {"env_steps": 6_000_001, "return_mean": 99.0}]
+    (tmp_path / "metrics.jsonl").write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+    assert gathering.training_return_at(tmp_path, 6_000_000) == 15.0
+    assert gathering.training_return_at(tmp_path, 20_000_000) is None

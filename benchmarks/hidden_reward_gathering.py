@@ -44,6 +44,7 @@ class GatherLog:
         self.on_cell = np.zeros((b, self.phase), np.int64)
         self.apart = np.full(b, -1)
         self.away = np.zeros((b, core.num_agents), np.int64)  # each agent's distance to the cell at the find
+        self.heard = np.zeros((b, core.num_agents), np.int64)  # ... after gather step 1, when it hears of it
         self.arrive = np.full((b, core.num_agents), -1)  # the gather step it first stands on the cell
         # A core without auto-reset (the scripted team's) stays "done" after its episode: one record each.
         self.closed = np.zeros(b, bool)
@@ -64,6 +65,8 @@ class GatherLog:
         k = np.clip(t - found_at, 0, self.phase - 1)
         rows = np.flatnonzero(found)
         self.on_cell[rows, k[rows]] = count[rows]
+        hearing = found & (k == 1)
+        self.heard[hearing] = away[hearing]
         first = found[:, None] & (self.arrive < 0) & (away == 0)
         self.arrive[first] = np.broadcast_to(k[:, None], first.shape)[first]
         done = (~found & (t >= core.search_limit)) | (found & (t >= found_at + core.gather_limit))
@@ -71,20 +74,21 @@ class GatherLog:
         self.closed |= done
         for b in np.flatnonzero(done):
             self.episodes.append({"found": bool(found[b]), "apart": int(self.apart[b]),
-                                  "away": self.away[b].tolist(), "arrive": self.arrive[b].tolist(),
+                                  "away": self.away[b].tolist(), "heard": self.heard[b].tolist(),
+                                  "arrive": self.arrive[b].tolist(),
                                   "on_cell": self.on_cell[b].tolist(),
                                   "return": int((self.on_cell[b] ** 2).sum())})
 
 
 def late_steps(hit: list[dict], phase: int) -> np.ndarray:
-    """For each agent away from the cell at the find: how many steps after the earliest it could
-    have stood there, having heard of the find. The finder's message leaves at gather step 1 and
-    is heard at step 2, so an agent d cells away can stand on the cell at step 1 + d; one that
-    never comes counts as arriving one step after the phase."""
-    away = np.array([e["away"] for e in hit])
+    """For each agent off the cell when it hears of the find: how many steps after the earliest it
+    could stand there. The finder's message leaves at gather step 1 and is heard at step 2, so an
+    agent d cells away after step 1 can be on the cell at step 1 + d; one that never comes counts
+    as arriving one step after the phase."""
+    heard = np.array([e["heard"] for e in hit])
     arrive = np.array([e["arrive"] for e in hit])
     arrive = np.where(arrive < 0, phase, arrive)
-    return (arrive - 1 - away)[away > 0]
+    return (arrive - 1 - heard)[heard > 0]
 
 
 def summarize(episodes: list[dict], agents: int, phase: int) -> dict:

@@ -35,7 +35,7 @@ def test_one_episode_counts_the_agents_on_the_cell_and_how_late_they_come():
     log, paid = play_episode(extra_steps=3)
     assert len(log.episodes) == 1  # steps after the end add no second record
     episode = log.episodes[0]
-    assert episode["found"] and episode["apart"] == 4 and episode["away"] == [0, 2, 2]
+    assert episode["found"] and episode["apart"] == 4 and episode["away"] == episode["heard"] == [0, 2, 2]
     assert episode["on_cell"] == [1, 1, 1, 2, 3, 3, 3, 3, 3]
     assert episode["arrive"] == [0, 3, 4]
     assert episode["return"] == 1 + 1 + 1 + 4 + 5 * 9 == paid  # n agents on the cell earn n x n
@@ -46,7 +46,7 @@ def test_one_episode_counts_the_agents_on_the_cell_and_how_late_they_come():
 
 
 def test_an_agent_that_never_comes_counts_as_one_step_after_the_phase():
-    hit = [{"away": [0, 2], "arrive": [0, -1]}]
+    hit = [{"heard": [0, 2], "arrive": [0, -1]}]
     assert gathering.late_steps(hit, phase=9).tolist() == [9 - 1 - 2]
 
 

@@ -112,6 +112,10 @@ class ModelConfig:
     """parameter groups: role (agents of one role share networks) or agent (one group per agent)"""
     centralized_critic: bool = flag("--centralized-critic/--local-critic", False)
     """train the critic on the global state V(state) instead of V(o) (beyond the paper)"""
+    critic_hears: bool = flag("--critic-hears/--critic-deaf", False)
+    """the critic also reads the messages the agent received, V(rc, o) (beyond the paper): what the
+    agent knows, where V(o) cannot tell that a teammate found something. The messages enter as
+    recorded, so the value loss does not train the senders; only the listeners' policy loss does"""
     actor_gru: bool = False
     """a GRU layer in the actor, carried across steps of an episode (beyond the paper)"""
     rc_weights: Literal["glorot", "zero"] = "glorot"

@@ -28,7 +28,7 @@ from a3c2.config import Config
 @dataclass
 class Rollout:
     obs: torch.Tensor  # [T+1, B, J, D]: acted on at 0..T-1; obs[T] bootstraps
-    critic_in: torch.Tensor  # [T+1, B, J, C]: obs, or the global state for a centralized critic
+    critic_in: torch.Tensor  # [T+1, B, J, C]: obs or the global state, after the messages heard (--critic-hears)
     send_obs: torch.Tensor  # [T, B, J, D]: observations whose messages arrive at steps 0..T-1
     delivered: torch.Tensor  # [T, B, Jr, Js]: delivery of the messages arriving at step t
     noise: torch.Tensor | None  # [T, B, Jr, Js, CC]
@@ -77,7 +77,7 @@ class RolloutCollector:
         self.return_parts = return_parts(teams, vec.roles)
         self.rng = np.random.default_rng(seed)
         self.gen = torch.Generator().manual_seed(seed)
-        self.centralized = cfg.model.centralized_critic
+        self.centralized, self.hears = cfg.model.centralized_critic, cfg.model.critic_hears
         first = vec.reset(seed)
         b, j = vec.num_envs, vec.num_agents
         self.obs, self.alive = first.obs, first.alive
@@ -86,18 +86,18 @@ class RolloutCollector:
         self.hidden = torch.zeros(b, j, team.gru_size) if team.gru_size else None
         self.keep = np.zeros((b, j), np.float32)
 
-    def _critic_input(self, obs: np.ndarray) -> np.ndarray:
-        if not self.centralized:
-            return obs
-        state = self.vec.state()
-        return np.broadcast_to(state[:, None, :], (*obs.shape[:2], state.shape[-1]))
+    def _critic_input(self, obs: np.ndarray, rc: torch.Tensor) -> np.ndarray:
+        seen = obs
+        if self.centralized:
+            state = self.vec.state()
+            seen = np.broadcast_to(state[:, None, :], (*obs.shape[:2], state.shape[-1]))
+        return np.concatenate([rc.numpy(), seen], axis=-1) if self.hears else seen
 
     @torch.no_grad()
     def collect(self, t_max: int, on_step=None) -> Rollout:
         vec, team = self.vec, self.team
         b, j, d = self.obs.shape
         obs_buf = np.zeros((t_max + 1, b, j, d), np.float32)
-        critic_buf = np.zeros((t_max + 1, b, j, self._critic_input(self.obs).shape[-1]), np.float32)
         send_buf = np.zeros((t_max, b, j, d), np.float32)
         deliv_buf = np.zeros((t_max, b, j, j), np.float32)
         noise_buf = np.zeros((t_max, b, j, j, self.cc), np.float32) if self.cfg.channel.noise > 0 and self.cc else None
@@ -115,11 +115,12 @@ class RolloutCollector:
         bufs = (deliv_buf, noise_buf, jumble_buf, roles_buf)
         # The message arriving at step 0 is recomputed with the parameters this rollout acts with.
         rc = self.channel.receive_draws(team.messages(torch.from_numpy(self.prev_send_obs)), self.prev_draws)
+        critic_buf = np.zeros((t_max + 1, b, j, self._critic_input(self.obs, rc).shape[-1]), np.float32)
         for t in range(t_max):
             obs_buf[t] = self.obs
             send_buf[t] = self.prev_send_obs  # whose messages arrive at this step, and how
             self._store_draws(t, self.prev_draws, *bufs)
-            critic_buf[t] = self._critic_input(self.obs)
+            critic_buf[t] = self._critic_input(self.obs, rc)
             alive_buf[t] = self.alive
             if self.hidden is not None:
                 keep_buf[t] = self.keep
@@ -143,7 +144,7 @@ class RolloutCollector:
             self.obs, self.alive = step.obs, step.alive
             episodes += with_part_returns(step.episodes, self.return_parts, vec.shared_reward)
         obs_buf[t_max] = self.obs
-        critic_buf[t_max] = self._critic_input(self.obs)
+        critic_buf[t_max] = self._critic_input(self.obs, rc)
 
         def as_t(array: np.ndarray | None) -> torch.Tensor | None:
             return None if array is None else torch.from_numpy(array)

@@ -33,11 +33,19 @@ def group_specs(cfg: Config, shape: EnvShape) -> list[GroupSpec]:
             name=key, agents=members, obs_dim=obs_dim, num_actions=n_actions, continuous=is_box,
             log_std_caps=group_log_std_caps(shape, members, cfg.model.action_squash) if is_box else (),
             action_dist=box_head(cfg, shape) if is_box else "gaussian",
-            critic_dim=shape.state_dim if cfg.model.centralized_critic else obs_dim,
+            critic_dim=critic_dim(cfg, shape, obs_dim),
             rc_dim=rc_dim(cfg.channel, n, cc, shape.graph_roles),
             message_dim=message_dim(cfg.channel, n, cc),
         ))
     return specs
+
+
+def critic_dim(cfg: Config, shape: EnvShape, obs_dim: int) -> int:
+    """The critic's input size: the received messages first (with --critic-hears; one size for every
+    group), then the group's observation or the global state, so a group's slice is a prefix."""
+    heard = rc_dim(cfg.channel, shape.num_agents, cfg.model.comm_channels, shape.graph_roles)
+    seen = shape.state_dim if cfg.model.centralized_critic else obs_dim
+    return (heard if cfg.model.critic_hears else 0) + seen
 
 
 def box_head(cfg: Config, shape: EnvShape) -> str:

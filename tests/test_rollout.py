@@ -6,13 +6,13 @@ import torch
 import envs
 from a3c2.algo.build_team import build_channel, build_team
 from a3c2.algo.env_shape import EnvShape
-from a3c2.algo.loss import a3c2_loss, policy_logits
+from a3c2.algo.loss import a3c2_loss, advantages, policy_logits
 from a3c2.algo.rollout import RolloutCollector
 from a3c2.config import config_from_preset
 
 
-def make_collector(b=4, greedy=False, **channel):
-    cfg = config_from_preset("hidden-reward", {"model.comm_channels": 3, "model.size_x": 1})
+def make_collector(b=4, greedy=False, model=None, **channel):
+    cfg = config_from_preset("hidden-reward", {"model.comm_channels": 3, "model.size_x": 1, **(model or {})})
     for k, v in channel.items():
         setattr(cfg.channel, k, v)
     cfg.check()
@@ -79,6 +79,32 @@ def test_recomputed_policy_is_the_one_that_acted():
         logits = policy_logits(team, channel, ro)
     assert torch.equal(logits.argmax(-1), ro.actions)
     assert ro.delivered[0].sum() > 0
+
+
+def test_a_critic_that_hears_reads_what_the_actor_received_then_the_observation():
+    _, team, channel, collector = make_collector(model={"model.critic_hears": True})
+    collector.collect(7)
+    ro = collector.collect(7)
+    rc_dim = team.specs[0].rc_dim
+    assert rc_dim == 3 * 3 and team.specs[0].critic_dim == rc_dim + 3
+    with torch.no_grad():
+        rc = channel.receive(team.messages(ro.send_obs), ro.delivered, ro.noise, ro.jumbled, ro.roles)
+    assert rc.abs().sum() > 0
+    torch.testing.assert_close(ro.critic_in[:-1, ..., :rc_dim], rc, rtol=0, atol=1e-6)
+    assert torch.equal(ro.critic_in[..., rc_dim:], ro.obs)
+
+
+def test_the_value_loss_of_a_critic_that_hears_does_not_train_the_senders():
+    cfg, team, _, collector = make_collector(model={"model.critic_hears": True})
+    collector.collect(7)
+    ro = collector.collect(7)
+    value_loss = (advantages(ro, team.values(ro.critic_in), cfg.train).pow(2) * ro.alive).sum()
+    nets = team.groups[team.specs[0].name]
+    comm, critic = list(nets.comm.parameters()), list(nets.critic.parameters())
+    grads = torch.autograd.grad(value_loss, comm + critic, allow_unused=True)
+    assert all(g is None for g in grads[:len(comm)])  # the messages entered as recorded
+    first_layer = grads[len(comm)]  # [h1, rc_dim + obs_dim]: the weights on the messages heard learn
+    assert first_layer[:, : team.specs[0].rc_dim].abs().sum() > 0
 
 
 def test_channel_loss_rate_is_what_was_asked():

@@ -281,8 +281,10 @@ def test_a_real_lossy_link_loses_what_the_relay_drops_and_matches_injected_loss(
           f"on the same episodes {gap:+.2f} (tolerance {SIGMAS * se:.2f}); minus no loss {vs_none:+.2f}, minus all "
           f"lost {vs_all:+.2f}; actions missed {a['missed_deadline']} of {a['received'] + a['missed_deadline']}")
 
-    # The messages went through the relay (both ways), and the receivers lost what it dropped.
-    assert relayed["flows"] == 1 and min(relayed["out"]["forwarded"], relayed["back"]["forwarded"]) > 0.25 * n
+    # The messages went through the relay (both ways), and the receivers lost what it dropped. A UDP
+    # link that Zenoh opens again (its lease can lapse on a starved machine) is one more flow through
+    # the same relay, counted in the same totals: with two flows, 0.300 dropped and 0.299 lost.
+    assert relayed["flows"] >= 1 and min(relayed["out"]["forwarded"], relayed["back"]["forwarded"]) > 0.25 * n
     assert c["messages_lost_injected"] == 0
     assert P_DROP - tolerance <= lost / n <= P_DROP + tolerance + TIMING_LOSS
     # The team plays as it does with the same loss injected: lost on the wire means what it means

@@ -44,6 +44,20 @@ def test_seeds_are_one_curve_with_mean_and_std_on_their_common_range(runs):
     assert list(grid) == [0, 4] and list(mean) == [1.0, 3.0] and not std.any()
 
 
+def test_a_run_from_before_a_box_only_field_is_one_curve_with_todays_on_a_discrete_env(runs, tmp_path):
+    old = json.loads((runs[1] / "config.json").read_text())
+    del old["model"]["action_dist"]  # written before the field: read back as the Gaussian head
+    (runs[1] / "config.json").write_text(json.dumps(old))
+    assert [g.label for g in group_runs([load_run(r) for r in runs[:2]])] == ["hidden-reward (2 seeds)"]
+    box = []
+    for name, head in (("k", "kumaraswamy"), ("g", "gaussian")):
+        run = make_run(tmp_path, name, 4, 1, [(0, 0.0), (10, 1.0)])
+        cfg = config_from_preset("mpe-spread", {"env.kwargs": {"continuous_actions": True}, "model.action_dist": head})
+        (run / "config.json").write_text(cfg.to_json())
+        box.append(load_run(run))
+    assert len(group_runs(box)) == 2  # where the env has a Box action the head is part of the setting
+
+
 def test_other_axes_and_metrics(runs):
     group = group_runs([load_run(r) for r in runs[:2]])[0]
     grid, mean, _ = group.curve("episodes", "env/found", points=3)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from a3c2.algo.env_shape import EnvShape
 from a3c2.config import Config, ConfigError, dotted_fields
 
 X_AXES = {"env_steps": "env steps (millions)", "episodes": "episodes (thousands)", "time": "wall time (s)"}
@@ -92,12 +93,34 @@ def load_run(path: Path) -> Run:
     return Run(path, config, lines)
 
 
+# Model fields that only shape a Box action's head: a run of a discrete env ignores them, so a run
+# written before one existed (action_dist read as "gaussian") is the same curve as today's ("auto").
+BOX_ONLY = ("action_dist", "action_squash", "action_log_std")
+_HAS_BOX: dict[str, bool] = {}
+
+
+def _has_box_action(cfg: Config) -> bool:
+    """Whether the run's env has a Box action; an env that cannot be built here is taken to have one."""
+    key = json.dumps([cfg.env.name, cfg.env.kwargs], sort_keys=True)
+    if key not in _HAS_BOX:
+        try:
+            _HAS_BOX[key] = any(EnvShape.probe(cfg).continuous)
+        except Exception:  # an imported env that is not installed here, or arguments it refuses
+            _HAS_BOX[key] = True
+    return _HAS_BOX[key]
+
+
 def _without_seed(config: dict) -> str:
     """What a curve's runs share: the config with every field a3c2 has filled in (a run written
     before a field existed had its default), less the seed and the time limit, which only says
-    when a run stopped (a run stopped early shortens the curve: it covers what every run covers)."""
+    when a run stopped (a run stopped early shortens the curve: it covers what every run covers),
+    and less the Box-only fields where the env has no Box action."""
     try:
-        trimmed = Config.from_dict(config).to_dict()
+        cfg = Config.from_dict(config)
+        trimmed = cfg.to_dict()
+        if not _has_box_action(cfg):
+            for field_name in BOX_ONLY:
+                trimmed["model"].pop(field_name, None)
     except (ConfigError, TypeError, ValueError, KeyError):  # not an a3c2 run (a baseline's config)
         trimmed = json.loads(json.dumps(config))
     for field_name in ("seed", "max_time"):

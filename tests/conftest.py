@@ -48,7 +48,7 @@ TIERS = {
 TIER_OF = {name: tier for tier, names in TIERS.items() for name in names.split()}
 TIER_RANK = {"system": 0, "integration": 1, "unit": 2}
 # The files that take longest (over 30 s alone on 2 cores, a profile of 2026-12-24), started first
-# so that the two processes end together rather than one waiting on a long file collected last.
+# so that the processes end together rather than one waiting on a long file collected last.
 LONGEST_FIRST = ("test_netns_deploy", "test_netns_training", "test_netns_relay", "test_deploy_processes",
                  "test_mpe_native", "test_distributed_network")
 

@@ -69,8 +69,7 @@ class GatherLog:
         self.heard[hearing] = away[hearing]
         first = found[:, None] & (self.arrive < 0) & (away == 0)
         self.arrive[first] = np.broadcast_to(k[:, None], first.shape)[first]
-        done = (~found & (t >= core.search_limit)) | (found & (t >= found_at + core.gather_limit))
-        done &= ~self.closed
+        done = core.episode_over(found, found_at, t) & ~self.closed
         self.closed |= done
         for b in np.flatnonzero(done):
             self.episodes.append({"found": bool(found[b]), "apart": int(self.apart[b]),
@@ -123,7 +122,7 @@ def play_run(run_dir: Path, episodes: int, seed: int, copies: int = 64) -> dict:
     while len(log.episodes) < episodes:
         collector.collect(cfg.train.t_max, on_step=lambda view: log.observe(view.actions))
     vec.close()
-    return summarize(log.episodes[:episodes], vec.num_agents, log.phase)
+    return {"seed": cfg.train.seed, **summarize(log.episodes[:episodes], vec.num_agents, log.phase)}
 
 
 def play_scripted(episodes: int, seed: int) -> dict:
@@ -166,9 +165,8 @@ def results_record(table: dict, args, command: str) -> dict:
     where = {"command": command, **provenance(args.machine), "episodes": args.episodes}
     runs = []
     for run in args.runs:
-        cfg = load_run(run)[0]
         at = {f"train_{m // 1_000_000}M": training_return_at(run, m) for m in MILESTONES}
-        runs.append({"seed": cfg.train.seed, **at, **record_row(table[str(run)]), "note": str(run)})
+        runs.append({"seed": table[str(run)]["seed"], **at, **record_row(table[str(run)]), "note": str(run)})
     trained = [(f"train_{m // 1_000_000}M", f"training return at {m // 1_000_000}M", 1) for m in MILESTONES]
     return {"name": "hidden-reward-gathering", "what": __doc__.splitlines()[0],
             "columns": [{"key": k, "label": label, "digits": d} for k, label, d in trained + COLUMNS],

@@ -20,6 +20,10 @@ def group_specs(cfg: Config, shape: EnvShape) -> list[GroupSpec]:
     n = shape.num_agents
     keys = [f"agent{j}" for j in range(n)] if cfg.model.sharing == "agent" else list(shape.roles)
     cc = cfg.model.comm_channels
+    heard = rc_dim(cfg.channel, n, cc, shape.graph_roles)
+    # The critic reads the messages heard first (--critic-hears; one size for every group), then the
+    # group's observation or the global state, so each group's slice of critic_in is a prefix.
+    critic_heard = heard if cfg.model.critic_hears else 0
     specs = []
     for key in dict.fromkeys(keys):
         members = tuple(j for j in range(n) if keys[j] == key)
@@ -33,19 +37,11 @@ def group_specs(cfg: Config, shape: EnvShape) -> list[GroupSpec]:
             name=key, agents=members, obs_dim=obs_dim, num_actions=n_actions, continuous=is_box,
             log_std_caps=group_log_std_caps(shape, members, cfg.model.action_squash) if is_box else (),
             action_dist=box_head(cfg, shape) if is_box else "gaussian",
-            critic_dim=critic_dim(cfg, shape, obs_dim),
-            rc_dim=rc_dim(cfg.channel, n, cc, shape.graph_roles),
+            critic_dim=critic_heard + (shape.state_dim if cfg.model.centralized_critic else obs_dim),
+            rc_dim=heard,
             message_dim=message_dim(cfg.channel, n, cc),
         ))
     return specs
-
-
-def critic_dim(cfg: Config, shape: EnvShape, obs_dim: int) -> int:
-    """The critic's input size: the received messages first (with --critic-hears; one size for every
-    group), then the group's observation or the global state, so a group's slice is a prefix."""
-    heard = rc_dim(cfg.channel, shape.num_agents, cfg.model.comm_channels, shape.graph_roles)
-    seen = shape.state_dim if cfg.model.centralized_critic else obs_dim
-    return (heard if cfg.model.critic_hears else 0) + seen
 
 
 def box_head(cfg: Config, shape: EnvShape) -> str:

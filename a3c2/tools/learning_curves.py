@@ -3,12 +3,15 @@
 
 from __future__ import annotations
 
+import functools
 import json
+from contextlib import closing
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+import envs
 from a3c2.algo.env_shape import EnvShape
 from a3c2.config import Config, ConfigError, dotted_fields
 
@@ -96,18 +99,16 @@ def load_run(path: Path) -> Run:
 # Model fields that only shape a Box action's head: a run of a discrete env ignores them, so a run
 # written before one existed (action_dist read as "gaussian") is the same curve as today's ("auto").
 BOX_ONLY = ("action_dist", "action_squash", "action_log_std")
-_HAS_BOX: dict[str, bool] = {}
 
 
-def _has_box_action(cfg: Config) -> bool:
-    """Whether the run's env has a Box action; an env that cannot be built here is taken to have one."""
-    key = json.dumps([cfg.env.name, cfg.env.kwargs], sort_keys=True)
-    if key not in _HAS_BOX:
-        try:
-            _HAS_BOX[key] = any(EnvShape.probe(cfg).continuous)
-        except Exception:  # an imported env that is not installed here, or arguments it refuses
-            _HAS_BOX[key] = True
-    return _HAS_BOX[key]
+@functools.lru_cache(maxsize=None)
+def _has_box_action(env_name: str, env_kwargs_json: str) -> bool:
+    """Whether that env has a Box action; an env that cannot be built here is taken to have one."""
+    try:
+        with closing(envs.make_vec(env_name, 1, seed=0, **json.loads(env_kwargs_json))) as vec:
+            return any(EnvShape.of(vec).continuous)
+    except Exception:  # an imported env that is not installed here, or arguments it refuses
+        return True
 
 
 def _without_seed(config: dict) -> str:
@@ -118,7 +119,7 @@ def _without_seed(config: dict) -> str:
     try:
         cfg = Config.from_dict(config)
         trimmed = cfg.to_dict()
-        if not _has_box_action(cfg):
+        if not _has_box_action(cfg.env.name, json.dumps(cfg.env.kwargs, sort_keys=True)):
             for field_name in BOX_ONLY:
                 trimmed["model"].pop(field_name, None)
     except (ConfigError, TypeError, ValueError, KeyError):  # not an a3c2 run (a baseline's config)

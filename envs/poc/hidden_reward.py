@@ -65,11 +65,15 @@ class HiddenRewardCore(BatchedCore):
         newly = ~self.found & (count > 0)
         self.found_at[newly] = self.t[newly]
         self.found |= newly
-        done = (~self.found & (self.t >= self.search_limit)) | (
-            self.found & (self.t >= self.found_at + self.gather_limit))
+        done = self.episode_over(self.found, self.found_at, self.t)
         self.t += 1
         agent_done = np.repeat(done[:, None], self.num_agents, axis=1)
         return StepResult(rewards, agent_done, done, truncated=np.zeros_like(done))
+
+    def episode_over(self, found: np.ndarray, found_at: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """[B] whether a step taken at ``t`` ends the episode: nobody found the cell within the
+        search limit, or the gather phase since ``found_at`` is over."""
+        return (~found & (t >= self.search_limit)) | (found & (t >= found_at + self.gather_limit))
 
     def state(self):
         return np.concatenate([

@@ -27,7 +27,7 @@ import envs
 from a3c2.algo.build_team import build_channel, build_team
 from a3c2.algo.env_shape import EnvShape
 from a3c2.algo.gradients import backward_clipped
-from a3c2.algo.optimizer import team_optimizer, update_learning_rate
+from a3c2.algo.optimizer import FusedAdam, team_optimizer, update_learning_rate
 from a3c2.algo.rollout import RolloutCollector
 from a3c2.algo.seeding import stream_seed
 from a3c2.algo.team_networks import Team
@@ -79,7 +79,7 @@ def finished(cfg: Config, run: SerialRun, updates: int | None) -> bool:
     return run.env_steps >= cfg.train.max_steps
 
 
-def learn(team: Team, channel, rollout, optimizer: torch.optim.Optimizer, cfg: Config) -> dict[str, float]:
+def learn(team: Team, channel, rollout, optimizer: FusedAdam, cfg: Config) -> dict[str, float]:
     """One update from one rollout: the loss, its gradient clipped (as a worker computes it), one
     Adam step."""
     losses = backward_clipped(team, channel, rollout, cfg.train)

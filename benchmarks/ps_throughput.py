@@ -534,7 +534,7 @@ def cost(preset: str, repeats: int) -> dict:
         timed("server: validate (check_tensors)", lambda push=push: (check_groups_of_arrays(push.grads),
                                                                       wire.check_tensors(push.grads, core.expected)))
         timed("server: set .grad from arrays", set_grads, push.grads)
-        timed("server: Adam step (fused)", core.optimizer.step)
+        timed("server: Adam step (fused kernel, a3c2.algo.optimizer)", core.optimizer.step)
         core.version += 1
         core.updates_applied += 1
         snapshot = Snapshot(core.version, timed("server: snapshot (copy parameters)", core.team.param_arrays))
@@ -550,8 +550,10 @@ def cost(preset: str, repeats: int) -> dict:
         done = core.push(GradientPush(f"total{i}", "inc", 1, core.version, push.grads))
         messages.push_reply(run, done)
         times.setdefault("server total: decode + core.push + pack + reply", []).append(time.perf_counter() - started)
-    for name, fused in (("Adam step (foreach, not fused)", False),):
-        opt = torch.optim.Adam(core.team.parameters(), lr=cfg.train.lr, foreach=True, fused=fused)
+    # the same kernel through torch.optim (its per-step Python: grouping, hooks, profiler records),
+    # and torch.optim's foreach implementation
+    for name, fused in (("Adam step, torch.optim.Adam(fused=True)", True), ("Adam step (foreach, not fused)", False)):
+        opt = torch.optim.Adam(core.team.parameters(), lr=cfg.train.lr, foreach=not fused, fused=fused)
         for _ in range(20 + repeats):
             timed(f"server: {name}", opt.step)
     floats = sum(a.size for t in grads.values() for a in t.values())

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import fcntl
 import hashlib
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -45,6 +46,12 @@ TIERS = {
         test_netns_training test_own_env test_plot test_presets test_readme test_render
         test_spread_collisions_by_step""",
 }
+# One thread for torch and BLAS in every test process, set before any of them imports torch or
+# numpy (the xdist workers inherit it, and so do the processes tests start): three workers already
+# fill two cores, so their own threads only spin against each other. A finite-difference test
+# took 10.3 s of CPU with the default threads and 4.1 s with one, and ran in half the wall time.
+for _threads in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_threads, "1")
 TIER_OF = {name: tier for tier, names in TIERS.items() for name in names.split()}
 TIER_RANK = {"system": 0, "integration": 1, "unit": 2}
 # The files that take longest (over 30 s alone on 2 cores, a profile of 2026-12-24), started first

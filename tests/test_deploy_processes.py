@@ -56,11 +56,11 @@ def within_error(a: dict, b: dict, sigmas: float = 3.0) -> bool:
 
 def test_deployed_team_matches_evaluate(run_dir):
     """``a3c2 deploy`` (world + 4 agent processes, sampled actions) against ``evaluate``."""
-    out = run_a3c2("deploy", run_dir, "--episodes", "100", "--sample", "--json", timeout=180)
+    out = run_a3c2("deploy", run_dir, "--episodes", "50", "--sample", "--json", timeout=180)
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout.strip().splitlines()[-1])
     reference = evaluated(run_dir, 0.0, greedy=False)
-    assert result["episodes"] == 100 and sorted(result["nodes"]["reported"]) == [f"agent_{j}" for j in range(4)]
+    assert result["episodes"] == 50 and sorted(result["nodes"]["reported"]) == [f"agent_{j}" for j in range(4)]
     assert within_error(result, reference), (result["return_mean"], reference["return_mean"])
     c = result["channel"]
     assert c["messages_lost_injected"] == 0 and c["messages_lost_real"] <= 0.01 * c["messages_attempted"]

@@ -124,3 +124,9 @@ def test_a_directory_that_is_not_a_run_and_a_bad_suffix_are_refused(tmp_path, ru
     assert proc.returncode == 2 and "is not a run directory" in proc.stderr and len(proc.stderr.splitlines()) == 1
     result = plot_here(*runs, "--out", tmp_path / "f.jpg")
     assert result.exit_code == 2 and "--out must end in .png, .svg, .pdf" in result.output
+
+
+def test_runs_that_repeat_a_seed_are_counted_as_runs_and_seeds(tmp_path):
+    # The quick start run again (seed 0 each time) and seeds 1-2: one curve of four runs, three seeds.
+    runs = [make_run(tmp_path, f"r{i}", 20, seed, [(0, 0.0), (10, 1.0)]) for i, seed in enumerate((0, 0, 1, 2))]
+    assert [g.label for g in group_runs([load_run(r) for r in runs])] == ["hidden-reward (4 runs, 3 seeds)"]

@@ -6,14 +6,34 @@ import json
 
 import pytest
 import reproduce  # benchmarks/ (pyproject: pytest pythonpath)
+from click.testing import CliRunner
 
+from a3c2.cli.commands import main
 from a3c2.config import config_from_preset
 from a3c2.run.directory import prepare_run_dir
 from a3c2.runners.local_training import run_in_process
 from a3c2.tools.message_probe import GROUPS, probe_run
 
 
-def test_fig10_table_holds_the_measured_numbers(tmp_path):
+@pytest.fixture
+def commands_in_this_process(monkeypatch):
+    """reproduce's ``a3c2 ...`` commands through CliRunner in this process: the same commands and
+    output as ``run_command``'s subprocesses, without importing torch again for each (about 2 s
+    of CPU apiece, eight times). ``run_command`` itself is plain ``subprocess.run``."""
+    def run(cmd: list[str], log) -> str:
+        assert cmd[:3] == reproduce.A3C2, cmd
+        res = CliRunner().invoke(main, cmd[3:])
+        log.parent.mkdir(parents=True, exist_ok=True)
+        with open(log, "a") as out:
+            out.write(f"$ {' '.join(cmd)}\n{res.stderr}{res.stdout}")
+        if res.exit_code != 0:
+            raise reproduce.RunFailed(f"{' '.join(cmd[3:5])}... exited with {res.exit_code}: {res.output[-2000:]}")
+        return res.stdout
+
+    monkeypatch.setattr(reproduce, "run_command", run)
+
+
+def test_fig10_table_holds_the_measured_numbers(tmp_path, commands_in_this_process):
     rc = reproduce.main(["fig10", "--env", "hidden-reward", "--seeds", "1", "--max-steps", "5000", "--cc", "0", "2",
                          "--episodes", "8", "--out", str(tmp_path), "--in-process"])
     assert rc == 0

@@ -139,8 +139,17 @@ def group_runs(runs: list[Run], labels: list[str] | None = None) -> list[Group]:
         raise CurveError(f"{len(labels)} --label for {len(result)} curves (runs that differ only by seed "
                          "are one curve)")
     for group, label in zip(result, labels or _distinguishing_labels([g.runs[0].config for g in result])):
-        group.label = label + (f" ({len(group.runs)} seeds)" if len(group.runs) > 1 else "")
+        group.label = label + run_count(group.runs)
     return result
+
+
+def run_count(runs: list[Run]) -> str:
+    """The count in a curve's label: "(3 seeds)", or "(9 runs, 4 seeds)" where runs repeat a seed
+    (the workers' asynchrony makes them differ); nothing for one run."""
+    if len(runs) < 2:
+        return ""
+    seeds = len({json.dumps(run.config.get("train", {}).get("seed")) for run in runs})
+    return f" ({len(runs)} seeds)" if seeds == len(runs) else f" ({len(runs)} runs, {seeds} seeds)"
 
 
 def _distinguishing_labels(configs: list[dict]) -> list[str]:

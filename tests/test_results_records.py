@@ -54,7 +54,7 @@ def test_a_number_changed_in_a_record_or_in_the_docs_is_caught(tmp_path):
     assert any("presets.toml" in p for p in results.problems(root))
     shutil.copy(ROOT / "docs/results/preset-navigation.json", record)
     readme = root / "README.md"
-    readme.write_text(readme.read_text().replace("78.52 ± 8.85", "78.53 ± 8.85"))
+    readme.write_text(readme.read_text().replace("78.57 ± 8.63", "78.58 ± 8.63"))
     assert any("README.md" in p for p in results.problems(root))
 
 

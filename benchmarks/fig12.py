@@ -22,7 +22,8 @@ run through ``benchmarks/baselines.py`` and A3C2 through ``a3c2 train`` in that 
 - **Shared settings**: every run gets the preset's env arguments (Pursuit's 3 predators,
   spread's shared team reward) and its discount. The baselines on speaker-listener get the
   env's built-in channel (``builtin_comm=true``: the speaker's 3 words, as in the paper's MADDPG
-  row), A3C2 its own.
+  row), and so do they on Cooperative Reference (each agent's 10 words, MPE's own channel: the
+  goal of each agent is known only to the other), A3C2 its own.
 - **Numbers**: the *training return*, the same for every algorithm: the mean return of the
   episodes that ended in the last 10 % of the budget (as metrics.jsonl logs them: sampled
   actions for A3C2 and the policy-gradient baselines, epsilon-greedy for QMIX/VDN, exploration
@@ -71,7 +72,7 @@ SMALL_BUDGETS = {"hidden-reward": 100_000, "navigation": 60_000, "pursuit": 60_0
                  "mpe-spread": 40_000, "mpe-speaker-listener": 40_000, "mpe-reference": 40_000,
                  "mpe-tag-duel": 40_000}
 MIN_PRESET_BUDGET = 5_000_000
-BASELINE_ENV_ARGS = {"mpe-speaker-listener": {"builtin_comm": True}}
+BASELINE_ENV_ARGS = {"mpe-speaker-listener": {"builtin_comm": True}, "mpe-reference": {"builtin_comm": True}}
 A3C2_SMALL_BUDGET = ("--envs-per-worker", "16", "--t-max", "5", "--lr", "2e-3")
 BASE_LABELS = {"a3c2": "A3C2 (CC>0)", "a3c": "A3C (CC=0)", "qmix": "QMIX", "vdn": "VDN", "mappo": "MAPPO",
                "ippo": "IPPO", "maddpg": "MADDPG", "iddpg": "IDDPG"}

@@ -43,6 +43,10 @@ def test_a_baseline_gets_the_presets_env_arguments_and_discount(tmp_path):
     assert cmd[cmd.index("--max-steps") + 1] == "100000" and cmd[cmd.index("--seed") + 1] == "2"
     listener = fig12.Run("mpe-speaker-listener", "maddpg", 1, 60_000, tmp_path).command()
     assert "--env-arg=builtin_comm=true" in listener  # the speaker's own words, as the paper's MADDPG had
+    reference = fig12.Run("mpe-reference", "maddpg", 1, 60_000, tmp_path).command()
+    assert "--env-arg=builtin_comm=true" in reference  # MPE's own words: each goal is known only to the other
+    a3c2 = fig12.Run("mpe-reference", "a3c2", 1, 60_000, tmp_path).command()
+    assert not any("builtin_comm" in x for x in a3c2)  # A3C2 talks through its own channel
 
 
 @pytest.mark.parametrize("small", [True, False])

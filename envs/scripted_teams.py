@@ -45,7 +45,7 @@ class HiddenRewardSearchTeam:
         self.horizon = core.size * core.size + 2 * (core.size // 2)
 
     def __call__(self, core) -> np.ndarray:
-        obs = core.observe()
+        obs = core.cell_observation()  # (on the cell, x, y) in either of the env's position encodings
         self.heard[core.t == 0] = 0.0  # a new episode: nothing was sent to it
         actions = self._act(obs, self.heard)
         self.heard = obs

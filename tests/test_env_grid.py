@@ -35,6 +35,31 @@ def test_hidden_reward_counts_agents_on_the_cell():
     assert obs[3, 1:].tolist() == [0.0, 0.0]
 
 
+def test_hidden_reward_onehot_position_is_the_same_cell_spelled_out():
+    raw, onehot = hidden(), HiddenRewardCore(1, position="onehot")
+    onehot.reset_copies(np.arange(1), seeds=[0])
+    for core in (raw, onehot):
+        core.goal[0] = [2, 2]
+        core.pos[0] = [[2, 2], [4, 0], [0, 3], [1, 1]]
+    obs = onehot.observe()[0]
+    assert obs.shape == (4, 11) and onehot.obs_dims == (11,) * 4
+    # agent 0 on the cell at (2, 2); agent 1 at x = 4, y = 0
+    assert obs[0].tolist() == [1.0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0]
+    assert obs[1].tolist() == [0.0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 0]
+    np.testing.assert_array_equal(onehot.cell_observation(), raw.observe())
+    # the same moves, rewards and end in both encodings
+    for actions in ([[UP, STAY, RIGHT, RIGHT]], [[STAY, UP, UP, STAY]]):
+        a, b = raw.step(np.array(actions)), onehot.step(np.array(actions))
+        np.testing.assert_array_equal(a.rewards, b.rewards)
+        np.testing.assert_array_equal(a.done, b.done)
+    np.testing.assert_array_equal(raw.pos, onehot.pos)
+
+
+def test_hidden_reward_refuses_an_unknown_position_encoding():
+    with pytest.raises(ValueError, match="raw, onehot"):
+        HiddenRewardCore(1, position="polar")
+
+
 def test_hidden_reward_draws_the_cell_then_the_agents_from_each_copy_s_seed():
     core = HiddenRewardCore(num_envs=3, num_agents=4, size=5)
     core.reset_copies(np.arange(3), [7, 8, 9])
@@ -198,3 +223,18 @@ def test_cli_envs_lists_every_environment():
     for name in envs.names():
         assert name in out
     assert "agent_0(obs 3, act 5)" in out
+
+
+def test_the_scripted_team_plays_alike_in_either_position_encoding():
+    from envs.scripted_teams import HiddenRewardSearchTeam
+
+    cores = [HiddenRewardCore(16, position=p) for p in ("raw", "onehot")]
+    for core in cores:
+        core.reset_copies(np.arange(16), seeds=list(range(100, 116)))
+    teams = [HiddenRewardSearchTeam(core) for core in cores]
+    total = np.zeros(2)
+    for _ in range(20):
+        actions = [team(core) for team, core in zip(teams, cores)]
+        np.testing.assert_array_equal(actions[0], actions[1])
+        total += [core.step(a).rewards.sum() for core, a in zip(cores, actions)]
+    assert total[0] == total[1] > 0

@@ -11,19 +11,29 @@ from envs.core import BatchedCore, StepResult
 from envs.poc.grid_moves import NUM_MOVES, move_toroidal
 
 
+# How a position is observed: "raw", the paper's two integer coordinates; "onehot", each coordinate
+# as a one-hot of `size` entries. The same information: what changes is whether a small actor must
+# build the torus's geometry (which way round is shorter) out of two raw integers, or can read it.
+POSITIONS = ("raw", "onehot")
+
+
 class HiddenRewardCore(BatchedCore):
     name = "hidden-reward"
     obs_low, obs_high = 0.0, np.inf
 
     def __init__(self, num_envs: int = 1, num_agents: int = 4, size: int = 5,
-                 search_limit: float | None = None, gather_limit: float | None = None):
+                 search_limit: float | None = None, gather_limit: float | None = None,
+                 position: str = "raw"):
         super().__init__(num_envs)
         if num_agents < 1 or size < 1:
             raise ValueError("hidden-reward needs num_agents >= 1 and size >= 1")
+        if position not in POSITIONS:
+            raise ValueError(f"hidden-reward's position is one of {', '.join(POSITIONS)}, not {position!r}")
         self.num_agents, self.size = num_agents, size
         self.search_limit = 3 * size if search_limit is None else search_limit
         self.gather_limit = 1.5 * size if gather_limit is None else gather_limit
-        self.obs_dims = (3,) * num_agents
+        self.position = position
+        self.obs_dims = ((3 if position == "raw" else 1 + 2 * size),) * num_agents
         self.num_actions = (NUM_MOVES,) * num_agents
         self.roles = ("agent",) * num_agents
         self.state_dim = 2 + 2 * num_agents + 2
@@ -48,11 +58,20 @@ class HiddenRewardCore(BatchedCore):
     def on_goal(self) -> np.ndarray:
         return (self.pos == self.goal[:, None, :]).all(axis=-1)
 
-    def observe(self):
+    def cell_observation(self) -> np.ndarray:
+        """[B, J, 3]: (on the cell, x, y), the observation of ``position="raw"`` whatever the
+        encoding (what a scripted team reads)."""
         obs = np.empty((self.num_envs, self.num_agents, 3), np.float32)
         obs[..., 0] = self.on_goal()
         obs[..., 1:] = self.pos
         return obs
+
+    def observe(self):
+        if self.position == "raw":
+            return self.cell_observation()
+        eye = np.eye(self.size, dtype=np.float32)
+        return np.concatenate([self.on_goal()[..., None].astype(np.float32), eye[self.pos[..., 0]],
+                               eye[self.pos[..., 1]]], axis=-1)
 
     def alive(self):
         return self._alive

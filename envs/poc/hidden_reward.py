@@ -10,7 +10,6 @@ import numpy as np
 from envs.core import BatchedCore, StepResult
 from envs.poc.grid_moves import NUM_MOVES, move_toroidal
 
-
 # How a position is observed: "raw", the paper's two integer coordinates; "onehot", each coordinate
 # as a one-hot of `size` entries. The same information: what changes is whether a small actor must
 # build the torus's geometry (which way round is shorter) out of two raw integers, or can read it.

@@ -508,7 +508,7 @@ def plot_fig11(populations: list[dict], out: Path) -> None:
         ax.axhline(0, color="grey", linewidth=0.6)
         ax.set_title(f"population {pop['seed']} (seed {pop['seed']})")
         ax.set_xlabel("env steps (millions)")
-        ax.set_ylabel("message (CC=1) on an approach cell, greedy probe")
+        ax.set_ylabel("message (CC=1), greedy probe\non an approach cell")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle("Fig. 11: the Traffic car's message by turn intent over training")

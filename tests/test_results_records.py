@@ -54,7 +54,7 @@ def test_a_number_changed_in_a_record_or_in_the_docs_is_caught(tmp_path):
     assert any("presets.toml" in p for p in results.problems(root))
     shutil.copy(ROOT / "docs/results/preset-navigation.json", record)
     readme = root / "README.md"
-    readme.write_text(readme.read_text().replace("78.57 ± 8.63", "78.58 ± 8.63"))
+    readme.write_text(readme.read_text().replace("78.73 ± 8.46", "78.74 ± 8.46"))
     assert any("README.md" in p for p in results.problems(root))
 
 

@@ -7,6 +7,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 import envs
 from envs.poc.hidden_reward import HiddenRewardCore
 from envs.poc.navigation import NavigationCore
+from envs.scripted_teams import HiddenRewardSearchTeam
 
 STAY, UP, RIGHT = 4, 0, 2
 
@@ -226,8 +227,6 @@ def test_cli_envs_lists_every_environment():
 
 
 def test_the_scripted_team_plays_alike_in_either_position_encoding():
-    from envs.scripted_teams import HiddenRewardSearchTeam
-
     cores = [HiddenRewardCore(16, position=p) for p in ("raw", "onehot")]
     for core in cores:
         core.reset_copies(np.arange(16), seeds=list(range(100, 116)))

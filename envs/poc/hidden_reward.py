@@ -32,6 +32,7 @@ class HiddenRewardCore(BatchedCore):
         self.search_limit = 3 * size if search_limit is None else search_limit
         self.gather_limit = 1.5 * size if gather_limit is None else gather_limit
         self.position = position
+        self._one_hot = np.eye(size, dtype=np.float32)  # row k: coordinate k, for position="onehot"
         self.obs_dims = ((3 if position == "raw" else 1 + 2 * size),) * num_agents
         self.num_actions = (NUM_MOVES,) * num_agents
         self.roles = ("agent",) * num_agents
@@ -68,9 +69,8 @@ class HiddenRewardCore(BatchedCore):
     def observe(self):
         if self.position == "raw":
             return self.cell_observation()
-        eye = np.eye(self.size, dtype=np.float32)
-        return np.concatenate([self.on_goal()[..., None].astype(np.float32), eye[self.pos[..., 0]],
-                               eye[self.pos[..., 1]]], axis=-1)
+        return np.concatenate([self.on_goal()[..., None].astype(np.float32), self._one_hot[self.pos[..., 0]],
+                               self._one_hot[self.pos[..., 1]]], axis=-1)
 
     def alive(self):
         return self._alive

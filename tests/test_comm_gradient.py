@@ -139,6 +139,60 @@ def test_gradient_through_the_actor_gru_matches_finite_differences():
     assert finite_difference_check(team, ch, ro, cfg, "agent1") > 0
 
 
+@pytest.mark.parametrize("sharing", ["agent", "role"])
+def test_the_gru_over_a_rollout_gives_the_step_by_step_cells_numbers_and_gradients(sharing):
+    """The loss runs the actor's GRU over all T steps at once (body, input gates and head batched),
+    acting a step at a time, both with the cell's gates written out: each must be nn.GRUCell's
+    function of the parameters, values and gradients."""
+    cfg = tiny_config(sharing=sharing)
+    cfg.model.actor_gru = True
+    team, _ = tiny_team(cfg)
+    gen = torch.Generator().manual_seed(3)
+    t, b, j = 5, 2, 3
+    obs = torch.randn(t, b, j, 2, generator=gen, dtype=torch.float64)
+    rc = torch.randn(t, b, j, 2 * 2, generator=gen, dtype=torch.float64)
+    hidden0 = torch.randn(b, j, team.gru_size, generator=gen, dtype=torch.float64)
+    keep = torch.ones(t, b, j, dtype=torch.float64)
+    keep[2, 0] = 0.0  # copy 0's agents start an episode at step 2
+    keep[3, 1, 1] = 0.0
+
+    def stepwise():  # nn.GRUCell itself, one step at a time, for each agent's group
+        h, out = hidden0, []
+        for step in range(t):
+            h = h * keep[step].unsqueeze(-1)
+            logits, states = [], []
+            for agent in range(j):
+                nets = next(team.groups[s.name] for s in team.specs if agent in s.agents)
+                x = torch.cat([obs[step, :, agent], rc[step, :, agent]], dim=-1)
+                states.append(nets.actor_gru_cell(torch.relu(nets.actor_body(x)), h[:, agent]))
+                logits.append(nets.actor_head(states[-1]))
+            h = torch.stack(states, dim=1)
+            out.append(torch.stack(logits, dim=1))
+        return torch.stack(out)
+
+    def acting():  # the acting path: Team.logits a step at a time
+        h, out = hidden0, []
+        for step in range(t):
+            logits, h = team.logits(obs[step], rc[step], h * keep[step].unsqueeze(-1))
+            out.append(logits)
+        return torch.stack(out)
+
+    weights = torch.randn(t, b, j, 3, generator=gen, dtype=torch.float64)
+    grads = []
+    for run in (stepwise, acting, lambda: team.logits_sequence(obs, rc, hidden0, keep)):
+        team.zero_grad()
+        out = run()
+        (out * weights).sum().backward()
+        grads.append((out.detach(), {n: p.grad.clone() for n, p in team.named_parameters() if p.grad is not None}))
+    (ref, ref_grads), *others = grads
+    assert any("gru" in n for n in ref_grads)
+    for out, out_grads in others:
+        torch.testing.assert_close(out, ref, rtol=1e-12, atol=1e-12)
+        assert out_grads.keys() == ref_grads.keys()
+        for name, grad in ref_grads.items():
+            torch.testing.assert_close(out_grads[name], grad, rtol=1e-10, atol=1e-12, msg=name)
+
+
 def test_centralized_critic_reads_the_state():
     from a3c2.algo.team_networks import Team, group_specs
 

@@ -36,12 +36,7 @@ def policy_logits(team: Team, channel: Channel, ro: Rollout, comm_gradient: str 
     obs = ro.obs[:-1]
     if ro.hidden0 is None:
         return team.logits(obs, rc)[0]
-    h, steps = ro.hidden0, []
-    for t in range(obs.shape[0]):
-        h = h * ro.keep_hidden[t].unsqueeze(-1)
-        logits_t, h = team.logits(obs[t], rc[t], h)
-        steps.append(logits_t)
-    return torch.stack(steps)
+    return team.logits_sequence(obs, rc, ro.hidden0, ro.keep_hidden)
 
 
 def log_softmax(logits: torch.Tensor) -> torch.Tensor:

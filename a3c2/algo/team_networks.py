@@ -122,6 +122,19 @@ class Team(torch.nn.Module):
         h_next = torch.cat(hiddens, dim=-2).index_select(-2, self._inverse) if hidden is not None else None
         return logits, h_next
 
+    def logits_sequence(self, obs: torch.Tensor, rc: torch.Tensor, hidden0: torch.Tensor,
+                        keep: torch.Tensor) -> torch.Tensor:
+        """A GRU team's logits [T, ..., J, max_actions] over a rollout (GroupNets.logits_sequence):
+        ``obs`` [T, ..., J, D], ``rc`` [T, ..., J, rc], ``hidden0`` [..., J, H], ``keep`` [T, ..., J]."""
+        if self.single:
+            s = self.specs[0]
+            return self.groups[s.name].logits_sequence(obs[..., : s.obs_dim], rc, hidden0, keep)
+        outs = [self.padded_head(self.groups[s.name].logits_sequence(
+                    obs.index_select(-2, idx)[..., : s.obs_dim], rc.index_select(-2, idx),
+                    hidden0.index_select(-2, idx), keep.index_select(-1, idx)), s)
+                for s, idx in zip(self.specs, self._index)]
+        return torch.cat(outs, dim=-2).index_select(-2, self._inverse)
+
     def padded_head(self, head: torch.Tensor, spec: GroupSpec) -> torch.Tensor:
         """A group's head outputs widened to the team's ``max_actions`` values: logits with
         PAD_LOGIT, a Box head's with 0; a Kumaraswamy head's raw a's and raw b's each apart, so the

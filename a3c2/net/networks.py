@@ -132,11 +132,39 @@ class GroupNets(nn.Module):
         x = torch.cat([obs, rc], dim=-1) if rc.shape[-1] else obs
         if not self.actor_gru:
             return self.actor(x), None
-        z = torch.relu(self.actor_body(x))
-        shape = z.shape[:-1]
-        h = self.actor_gru_cell(z.reshape(-1, z.shape[-1]), hidden.reshape(-1, self.gru_size))
-        h = h.reshape(*shape, self.gru_size)
+        h = self._gru_step(self._gru_input_gates(x), hidden)
         return self.actor_head(h), h
+
+    def _gru_input_gates(self, x: torch.Tensor) -> torch.Tensor:
+        """The GRU's input projection W_i [r z n] of the body's output, [..., 3H]."""
+        cell = self.actor_gru_cell
+        return F.linear(torch.relu(self.actor_body(x)), cell.weight_ih, cell.bias_ih)
+
+    def _gru_step(self, gates_in: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        """One step of nn.GRUCell from its input gates, written out: ``torch.gru_cell`` projects the
+        input again at every step, and at a hidden size of 20 its separate kernels cost more than
+        these few ops (r, z, n in the cell's weight order)."""
+        cell, size = self.actor_gru_cell, self.gru_size
+        in_rz, in_n = gates_in.split([2 * size, size], dim=-1)
+        h_rz, h_n = F.linear(h, cell.weight_hh, cell.bias_hh).split([2 * size, size], dim=-1)
+        r, z = torch.sigmoid(in_rz + h_rz).chunk(2, dim=-1)
+        n = torch.tanh(in_n + r * h_n)
+        return n + z * (h - n)
+
+    def logits_sequence(self, obs: torch.Tensor, rc: torch.Tensor, hidden0: torch.Tensor,
+                        keep: torch.Tensor) -> torch.Tensor:
+        """A GRU actor's head outputs [T, ..., A] over a whole rollout, ``obs`` [T, ..., D] and ``rc``
+        [T, ..., rc]: the state ``hidden0`` [..., H] enters step 0, and step t starts from the state
+        times ``keep[t]`` [T, ...] (0 where an episode begins). The same numbers as T calls of
+        ``logits``, but the body, the GRU's input projection and the head each run once over all T
+        steps and only the recurrence loops."""
+        x = torch.cat([obs, rc], dim=-1) if rc.shape[-1] else obs
+        gates_in = self._gru_input_gates(x)
+        h, states = hidden0, []
+        for t in range(x.shape[0]):
+            h = self._gru_step(gates_in[t], h * keep[t].unsqueeze(-1))
+            states.append(h)
+        return self.actor_head(torch.stack(states))
 
     def log_std(self) -> torch.Tensor:
         """A Gaussian head's log standard deviations [num_actions], soft-capped (gaussian_head.py)."""

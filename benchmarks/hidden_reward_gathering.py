@@ -159,7 +159,9 @@ def record_row(row: dict) -> dict:
 
 
 def results_record(table: dict, args, command: str) -> dict:
-    """The table as a docs/results record: the scripted team, then one row per trained run."""
+    """The table as a docs/results record: the scripted team, then one row per trained run. With
+    ``--group`` the runs become that group of the record already at ``--record``, whose other groups
+    (its scripted team among them) stay as they were: runs of another preset join the table."""
     from a3c2.tools.results import provenance
 
     where = {"command": command, **provenance(args.machine), "episodes": args.episodes}
@@ -168,10 +170,15 @@ def results_record(table: dict, args, command: str) -> dict:
         at = {f"train_{m // 1_000_000}M": training_return_at(run, m) for m in MILESTONES}
         runs.append({"seed": table[str(run)]["seed"], **at, **record_row(table[str(run)]), "note": str(run)})
     trained = [(f"train_{m // 1_000_000}M", f"training return at {m // 1_000_000}M", 1) for m in MILESTONES]
+    learned = {"label": args.label, **where, "runs": runs}
+    if args.group is not None and args.record.exists():
+        record = json.loads(args.record.read_text())
+        record["groups"][args.group] = learned
+        return record
     return {"name": "hidden-reward-gathering", "what": __doc__.splitlines()[0],
             "columns": [{"key": k, "label": label, "digits": d} for k, label, d in trained + COLUMNS],
             "groups": {"scripted": {"label": "scripted team", **where, "runs": [record_row(table["scripted team"])]},
-                       "learned": {"label": "preset (CC = 20)", **where, "runs": runs}}}
+                       args.group or "learned": learned}}
 
 
 def main() -> None:
@@ -182,6 +189,9 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--record", type=Path, default=None, help="also write the table as a docs/results record")
     ap.add_argument("--machine", default="unrecorded", help="the machine id the record names (docs/RESULTS.md)")
+    ap.add_argument("--group", default=None,
+                    help="with --record: write the runs as this group of the existing record, keeping its others")
+    ap.add_argument("--label", default="preset (CC = 20)", help="with --record: the runs' label in the table")
     args = ap.parse_args()
     table = {"scripted team": play_scripted(args.episodes, args.seed)}
     try:

@@ -53,11 +53,24 @@ def test_an_agent_that_never_comes_counts_as_one_step_after_the_phase():
 def test_the_record_renders_as_a_results_table():
     log, _ = play_episode(extra_steps=0)
     table = {"scripted team": gathering.summarize(log.episodes, agents=3, phase=log.phase)}
-    args = SimpleNamespace(runs=[], episodes=1, machine="epyc-2c")
+    args = SimpleNamespace(runs=[], episodes=1, machine="epyc-2c", group=None, label="preset (CC = 20)")
     rec = gathering.results_record(table, args, "python benchmarks/hidden_reward_gathering.py --episodes 1")
     assert all(key in rec["groups"]["scripted"] for key in results.REQUIRED)
     rendered = results.runs_table(rec, {"machines": {"machines": []}})
     assert "| scripted team | – | – | – | – | 52.00 | 1.000 | 4.00 | 0.50 | 0.500 | 2.00 | 3.00 | 1.000 |" in rendered
+
+
+def test_a_named_group_joins_the_existing_record_and_leaves_its_other_groups(tmp_path):
+    log, _ = play_episode(extra_steps=0)
+    table = {"scripted team": gathering.summarize(log.episodes, agents=3, phase=log.phase)}
+    path = tmp_path / "gathering.json"
+    args = SimpleNamespace(runs=[], episodes=1, machine="epyc-2c", group=None, label="preset (CC = 20)", record=path)
+    path.write_text(json.dumps(gathering.results_record(table, args, "first")))
+    args.group, args.label, args.episodes = "gru", "GRU actor", 2
+    rec = gathering.results_record(table, args, "second")
+    assert list(rec["groups"]) == ["scripted", "learned", "gru"]
+    assert rec["groups"]["learned"]["command"] == "first" and rec["groups"]["scripted"]["command"] == "first"
+    assert rec["groups"]["gru"]["command"] == "second" and rec["groups"]["gru"]["label"] == "GRU actor"
 
 
 def test_the_training_return_at_a_milestone_is_the_mean_of_the_million_steps_before_it(tmp_path):

@@ -41,8 +41,8 @@ RUN = "acting-test"
 
 # (config, steps): every run below stays inside the first episode, where the three agree step for step.
 CASES = {
-    "discrete": (dict(preset="hidden-reward"), 8),
-    "discrete-gru": (dict(preset="hidden-reward", actor_gru=True), 8),
+    "discrete": (dict(preset="hidden-reward", actor_gru=False), 8),
+    "discrete-gru": (dict(preset="hidden-reward"), 8),  # the preset's actor has a GRU
     "traffic-gru": (dict(preset="traffic", actor_gru=True), 8),  # local topology, roles, cars entering
     "box": (dict(env=ECHO, env_kwargs={"length": 12}, comm_channels=4, action_dist="gaussian"), 10),
     "box-gru": (dict(env=ECHO, env_kwargs={"length": 12}, comm_channels=4, action_dist="gaussian", actor_gru=True), 10),

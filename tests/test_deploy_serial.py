@@ -143,11 +143,13 @@ def test_agent_loads_only_its_groups_actor_and_communication():
     only_mine = {"agent2": {n: a for n, a in params["agent2"].items() if not n.startswith("critic.")}}
     policy = policy_from_params(cfg, shape, 2, only_mine)  # nothing else is needed
     names = [n for n, _ in policy.nets.named_parameters()]
-    assert names and all(n.startswith(("actor.", "comm.")) for n in names)
+    # the actor's parameters: actor.* (feed-forward) or actor_body, actor_gru_cell, actor_head (GRU)
+    assert names and all(n.startswith(("actor.", "actor_", "comm.")) for n in names)
     obs = torch.tensor([[1.0, 2.0, 3.0]])
     rc = torch.rand(1, policy.spec.rc_dim)
-    expected = team.groups["agent2"].logits(obs, rc)[0]
-    assert torch.allclose(policy.logits(obs, rc, None)[0], expected)
+    hidden = torch.randn(1, team.gru_size)  # the preset's actor has a GRU
+    expected = team.groups["agent2"].logits(obs, rc, hidden)[0]
+    assert torch.allclose(policy.logits(obs, rc, hidden)[0], expected)
     assert torch.allclose(policy.messages(obs), team.groups["agent2"].messages(obs))
     with pytest.raises(Exception, match="comm.0.weight"):
         policy_from_params(cfg, shape, 2, {"agent2": {n: a for n, a in only_mine["agent2"].items()
@@ -159,7 +161,7 @@ def test_agent_loads_only_its_groups_actor_and_communication():
 
 @pytest.mark.parametrize("preset, overrides, episodes", [
     ("hidden-reward", {}, 40),
-    ("hidden-reward", {"model.actor_gru": True, "channel.receive": "mean"}, 30),
+    ("hidden-reward", {"model.actor_gru": False, "channel.receive": "mean"}, 30),  # the feed-forward actor
     ("hidden-reward", {"channel.per_receiver": True, "model.sharing": "agent"}, 20),
     ("traffic", {}, 2),  # 40 cars joining and leaving, local topology, a slot per neighbour role
     ("traffic", {"channel.receive": "mean"}, 2),  # ... or the mean of what is heard

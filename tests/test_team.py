@@ -36,8 +36,10 @@ def test_grouped_routing_matches_each_group_alone():
     team = build_team(cfg, shape, seed=0)
     obs = torch.randn(6, 4, 3)
     rc = torch.randn(6, 4, team.specs[0].rc_dim)
-    logits, _ = team.logits(obs, rc)
+    hidden = torch.randn(6, 4, team.gru_size)  # the preset's actor has a GRU
+    logits, h_next = team.logits(obs, rc, hidden)
     for j in range(4):
-        alone, _ = team.groups[f"agent{j}"].logits(obs[:, j], rc[:, j])
+        alone, h_alone = team.groups[f"agent{j}"].logits(obs[:, j], rc[:, j], hidden[:, j])
         torch.testing.assert_close(logits[:, j], alone)
+        torch.testing.assert_close(h_next[:, j], h_alone)
         torch.testing.assert_close(team.messages(obs)[:, j], team.groups[f"agent{j}"].messages(obs[:, j]))

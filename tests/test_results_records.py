@@ -54,7 +54,7 @@ def test_a_number_changed_in_a_record_or_in_the_docs_is_caught(tmp_path):
     assert any("presets.toml" in p for p in results.problems(root))
     shutil.copy(ROOT / "docs/results/preset-navigation.json", record)
     readme = root / "README.md"
-    readme.write_text(readme.read_text().replace("78.73 ± 8.46", "78.74 ± 8.46"))
+    readme.write_text(readme.read_text().replace("88.90 ± 5.51", "88.91 ± 5.51"))
     assert any("README.md" in p for p in results.problems(root))
 
 
@@ -78,7 +78,7 @@ def test_cite_se_median_and_differences():
 def test_a_group_takes_the_runs_it_includes_and_a_text_may_be_lines(tmp_path):
     root = _copy(tmp_path)
     records = results.load_records(root)
-    silent = records["preset-hidden-reward"]["groups"]["silent"]
+    silent = records["preset-hidden-reward"]["groups"]["feed_forward_silent"]
     home = records["fig10-hidden-reward"]["groups"]["cc0"]
     assert silent["runs"][:len(home["runs"])] == home["runs"] and len(silent["runs"]) == len(home["runs"]) + 1
     made = results.blocks(records)

@@ -216,7 +216,7 @@ def test_a_deployed_kumaraswamy_agent_draws_the_teams_quantile_with_its_own_gene
     cfg, shape, team, steps = setup(case)
     _, ro = rollout_steps(cfg, team, steps, greedy=True)
     with torch.no_grad():
-        a, b = concentrations(policy_logits(team, build_channel(cfg, shape), ro)[:, 0])  # [T, J, A]
+        a, b = concentrations(policy_logits(team, build_channel(cfg, shape), ro)[0][:, 0])  # [T, J, A]
     np.testing.assert_allclose(ro.actions[:, 0].numpy(), kumaraswamy_median(a, b).numpy(), rtol=1e-5, atol=1e-6)
     gens = [torch.Generator().manual_seed(stream_seed(SEED, j)) for j in range(2)]
     expected = [{j: (2 * kumaraswamy_quantile(a[t, j], b[t, j], torch.rand((1, 2), generator=gens[j])[0]) - 1).numpy()

@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from a3c2.algo.loss import a3c2_loss
+from a3c2.config import ConfigError
 from tests.algo_fixtures import sized_shape, tiny_config, tiny_rollout, tiny_team
 
 
@@ -158,8 +159,10 @@ def test_the_gru_over_a_rollout_gives_the_step_by_step_cells_numbers_and_gradien
 
     def stepwise():  # nn.GRUCell itself, one step at a time, for each agent's group
         h, out = hidden0, []
+        entered.clear()
         for step in range(t):
             h = h * keep[step].unsqueeze(-1)
+            entered.append(h)
             logits, states = [], []
             for agent in range(j):
                 nets = next(team.groups[s.name] for s in team.specs if agent in s.agents)
@@ -168,6 +171,7 @@ def test_the_gru_over_a_rollout_gives_the_step_by_step_cells_numbers_and_gradien
                 logits.append(nets.actor_head(states[-1]))
             h = torch.stack(states, dim=1)
             out.append(torch.stack(logits, dim=1))
+        entered.append(h)
         return torch.stack(out)
 
     def acting():  # the acting path: Team.logits a step at a time
@@ -177,9 +181,15 @@ def test_the_gru_over_a_rollout_gives_the_step_by_step_cells_numbers_and_gradien
             out.append(logits)
         return torch.stack(out)
 
+    def sequence():  # the loss's path; its states entering each step (what --critic-memory reads) too
+        logits, entering = team.logits_sequence(obs, rc, hidden0, keep)
+        torch.testing.assert_close(entering.detach(), torch.stack(entered).detach(), rtol=1e-12, atol=1e-12)
+        return logits
+
+    entered = []
     weights = torch.randn(t, b, j, 3, generator=gen, dtype=torch.float64)
     grads = []
-    for run in (stepwise, acting, lambda: team.logits_sequence(obs, rc, hidden0, keep)):
+    for run in (stepwise, acting, sequence):
         team.zero_grad()
         out = run()
         (out * weights).sum().backward()
@@ -191,6 +201,62 @@ def test_the_gru_over_a_rollout_gives_the_step_by_step_cells_numbers_and_gradien
         assert out_grads.keys() == ref_grads.keys()
         for name, grad in ref_grads.items():
             torch.testing.assert_close(out_grads[name], grad, rtol=1e-10, atol=1e-12, msg=name)
+
+
+@pytest.mark.parametrize("sharing", ["agent", "role"])
+def test_a_critic_with_memory_reads_the_gru_state_entering_each_step(sharing):
+    """--critic-memory: V(h_{t-1}, o_t), where h_{t-1} is the state the actor's GRU enters step t
+    with (zero after a reset), and the state after step T-1 for the bootstrap value at T."""
+    cfg = tiny_config(sharing=sharing)
+    cfg.model.actor_gru = cfg.model.critic_memory = True
+    team, ch = tiny_team(cfg)
+    ro = tiny_rollout(cfg)  # T = 4, B = 2, J = 3
+    hidden0 = torch.randn(2, 3, team.gru_size, dtype=torch.float64, requires_grad=True)
+    keep = torch.ones(4, 2, 3, dtype=torch.float64)
+    keep[2, 0] = 0.0  # copy 0 starts a new episode at step 2
+    rc = ch.receive(team.messages(ro.send_obs), ro.delivered, ro.noise, ro.jumbled, ro.roles)
+    _, entering = team.logits_sequence(ro.obs[:-1], rc, hidden0, keep)
+    assert entering.shape == (5, 2, 3, team.gru_size)
+    torch.testing.assert_close(entering[0], hidden0, rtol=0, atol=0)
+    assert torch.all(entering[2, 0] == 0.0)
+    values = team.values(ro.critic_in, entering)
+    reach = [torch.autograd.grad(values[t, copy].sum(), hidden0, retain_graph=True)[0][copy].abs().sum().item()
+             for t in range(5) for copy in (0, 1)]
+    # copy 0 forgets hidden0 at the reset before step 2; copy 1 carries it to the bootstrap at T = 4
+    assert [r > 0 for r in reach] == [True, True, True, True, False, True, False, True, False, True]
+    # the same observation with another state is another value: the critic reads the memory
+    assert not torch.allclose(values[1], team.values(ro.critic_in, torch.zeros_like(entering))[1])
+
+
+def test_the_value_loss_does_not_train_the_actors_memory():
+    """The critic reads the GRU states detached: the value loss's weight moves the critic's
+    gradients and not one of the actor's."""
+    cfg = tiny_config()
+    cfg.model.actor_gru = cfg.model.critic_memory = True
+    team, ch = tiny_team(cfg)
+    ro = tiny_rollout(cfg)
+    ro.hidden0 = torch.randn(2, 3, team.gru_size, dtype=torch.float64)
+    ro.keep_hidden = torch.ones(4, 2, 3, dtype=torch.float64)
+    grads = []
+    for value_coef in (0.5, 2.0):
+        cfg.train.value_coef = value_coef
+        team.zero_grad()
+        a3c2_loss(team, ch, ro, cfg.train).total.backward()
+        grads.append({n: p.grad.clone() for n, p in team.named_parameters() if p.grad is not None})
+    actor = [n for n in grads[0] if ".actor" in n]
+    critic = [n for n in grads[0] if ".critic" in n]
+    assert any("gru" in n for n in actor) and critic
+    for n in actor:
+        torch.testing.assert_close(grads[0][n], grads[1][n], rtol=0, atol=0, msg=n)
+    for n in critic:
+        torch.testing.assert_close(grads[1][n], 4.0 * grads[0][n], rtol=1e-12, atol=1e-15, msg=n)
+
+
+def test_critic_memory_needs_a_gru_actor():
+    cfg = tiny_config()
+    cfg.model.critic_memory = True
+    with pytest.raises(ConfigError, match="--actor-gru"):
+        cfg.check()
 
 
 def test_centralized_critic_reads_the_state():

@@ -76,7 +76,7 @@ def test_recomputed_policy_is_the_one_that_acted():
     collector.collect(7)  # not the first rollout: step 0 receives real messages
     ro = collector.collect(7)
     with torch.no_grad():
-        logits = policy_logits(team, channel, ro)
+        logits, _ = policy_logits(team, channel, ro)
     assert torch.equal(logits.argmax(-1), ro.actions)
     assert ro.delivered[0].sum() > 0
 

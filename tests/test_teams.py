@@ -90,7 +90,7 @@ def test_teammates_credit_each_other_exactly(name):
 def test_an_eavesdropper_hears_the_same_numbers_with_or_without_teams(name):
     cfg, team, ch, ro = setting(name)
     _, _, plain, _ = setting(name, teams=None)
-    torch.testing.assert_close(policy_logits(team, ch, ro), policy_logits(team, plain, ro), rtol=0, atol=0)
+    torch.testing.assert_close(policy_logits(team, ch, ro)[0], policy_logits(team, plain, ro)[0], rtol=0, atol=0)
     sent = team.messages(ro.send_obs)
     heard = ch.receive(sent, ro.delivered, ro.noise, ro.jumbled, ro.roles)
     assert torch.equal(heard, plain.receive(sent, ro.delivered, ro.noise, ro.jumbled, ro.roles))

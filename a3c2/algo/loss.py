@@ -27,15 +27,17 @@ class LossParts:
         return {"loss/policy": float(self.policy), "loss/value": float(self.value), "loss/entropy": float(self.entropy)}
 
 
-def policy_logits(team: Team, channel: Channel, ro: Rollout, comm_gradient: str = "through") -> torch.Tensor:
-    """Logits [T, B, J, A] of every step, recomputed through the channel from stored draws."""
+def policy_logits(team: Team, channel: Channel, ro: Rollout,
+                  comm_gradient: str = "through") -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Logits [T, B, J, A] of every step, recomputed through the channel from stored draws, and a
+    GRU actor's states entering steps 0..T [T+1, B, J, H] (None for a feed-forward actor)."""
     sent = team.messages(ro.send_obs)
     if comm_gradient == "stop":
         sent = sent.detach()
     rc = channel.receive(sent, ro.delivered, ro.noise, ro.jumbled, ro.roles)
     obs = ro.obs[:-1]
     if ro.hidden0 is None:
-        return team.logits(obs, rc)[0]
+        return team.logits(obs, rc)[0], None
     return team.logits_sequence(obs, rc, ro.hidden0, ro.keep_hidden)
 
 
@@ -72,8 +74,9 @@ def advantages(ro: Rollout, values: torch.Tensor, cfg: TrainConfig) -> torch.Ten
 
 
 def a3c2_loss(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig) -> LossParts:
-    logits = policy_logits(team, channel, ro, cfg.comm_gradient)
-    values = team.values(ro.critic_in)  # [T+1, B, J]
+    logits, memory = policy_logits(team, channel, ro, cfg.comm_gradient)
+    # A critic with the actor's memory reads it detached: the value loss leaves the GRU to the policy.
+    values = team.values(ro.critic_in, memory.detach() if memory is not None else None)  # [T+1, B, J]
     # An agent absent at T (a car not yet entered) has no meaningful V(o_T): its value is unused,
     # since its part has ended or it has no step in this rollout.
     advantage = advantages(ro, values, cfg)

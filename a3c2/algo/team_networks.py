@@ -75,7 +75,8 @@ class Team(torch.nn.Module):
         self.groups = torch.nn.ModuleDict(
             {s.name: GroupNets(s, cfg.model.size_x, cfg.model.message, cfg.model.actor_gru,
                                rc_weights=cfg.model.rc_weights,
-                               action_log_std=cfg.model.action_log_std)
+                               action_log_std=cfg.model.action_log_std,
+                               critic_memory=cfg.model.critic_memory)
              for s in specs})
         self.max_actions = max(s.num_actions for s in specs)
         if len({s.continuous for s in specs}) > 1:
@@ -123,17 +124,22 @@ class Team(torch.nn.Module):
         return logits, h_next
 
     def logits_sequence(self, obs: torch.Tensor, rc: torch.Tensor, hidden0: torch.Tensor,
-                        keep: torch.Tensor) -> torch.Tensor:
-        """A GRU team's logits [T, ..., J, max_actions] over a rollout (GroupNets.logits_sequence):
-        ``obs`` [T, ..., J, D], ``rc`` [T, ..., J, rc], ``hidden0`` [..., J, H], ``keep`` [T, ..., J]."""
+                        keep: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """A GRU team's logits [T, ..., J, max_actions] over a rollout and the GRU states entering
+        steps 0..T [T+1, ..., J, H] (GroupNets.logits_sequence): ``obs`` [T, ..., J, D], ``rc``
+        [T, ..., J, rc], ``hidden0`` [..., J, H], ``keep`` [T, ..., J]."""
         if self.single:
             s = self.specs[0]
             return self.groups[s.name].logits_sequence(obs[..., : s.obs_dim], rc, hidden0, keep)
-        outs = [self.padded_head(self.groups[s.name].logits_sequence(
-                    obs.index_select(-2, idx)[..., : s.obs_dim], rc.index_select(-2, idx),
-                    hidden0.index_select(-2, idx), keep.index_select(-1, idx)), s)
-                for s, idx in zip(self.specs, self._index)]
-        return torch.cat(outs, dim=-2).index_select(-2, self._inverse)
+        outs, states = [], []
+        for s, idx in zip(self.specs, self._index):
+            head, entering = self.groups[s.name].logits_sequence(
+                obs.index_select(-2, idx)[..., : s.obs_dim], rc.index_select(-2, idx),
+                hidden0.index_select(-2, idx), keep.index_select(-1, idx))
+            outs.append(self.padded_head(head, s))
+            states.append(entering)
+        return (torch.cat(outs, dim=-2).index_select(-2, self._inverse),
+                torch.cat(states, dim=-2).index_select(-2, self._inverse))
 
     def padded_head(self, head: torch.Tensor, spec: GroupSpec) -> torch.Tensor:
         """A group's head outputs widened to the team's ``max_actions`` values: logits with
@@ -163,12 +169,14 @@ class Team(torch.nn.Module):
             mask[list(s.agents), : s.num_actions] = 1.0
         return mask
 
-    def values(self, critic_in: torch.Tensor) -> torch.Tensor:
-        """[..., J, C] -> [..., J] (C = obs size, or state size broadcast to every agent)."""
+    def values(self, critic_in: torch.Tensor, memory: torch.Tensor | None = None) -> torch.Tensor:
+        """[..., J, C] -> [..., J] (C = obs size, or state size broadcast to every agent); ``memory``
+        [..., J, H] the GRU states a critic with ``critic_memory`` reads."""
         if self.single:
             s = self.specs[0]
-            return self.groups[s.name].value(critic_in[..., : s.critic_dim])
-        outs = [self.groups[s.name].value(critic_in.index_select(-2, idx)[..., : s.critic_dim])
+            return self.groups[s.name].value(critic_in[..., : s.critic_dim], memory)
+        outs = [self.groups[s.name].value(critic_in.index_select(-2, idx)[..., : s.critic_dim],
+                                          memory.index_select(-2, idx) if memory is not None else None)
                 for s, idx in zip(self.specs, self._index)]
         return torch.cat(outs, dim=-1).index_select(-1, self._inverse)
 

@@ -81,7 +81,8 @@ class GroupNets(nn.Module):
     """One parameter group's actor, critic and communication network (Table 1's sizes)."""
 
     def __init__(self, spec: GroupSpec, size_x: int, message: str = "tanh", actor_gru: bool = False,
-                 with_critic: bool = True, rc_weights: str = "glorot", action_log_std: float = 0.0):
+                 with_critic: bool = True, rc_weights: str = "glorot", action_log_std: float = 0.0,
+                 critic_memory: bool = False):
         super().__init__()
         self.spec = spec
         self.message = message
@@ -114,7 +115,10 @@ class GroupNets(nn.Module):
             with torch.no_grad():
                 first.weight[:, spec.obs_dim:] = 0.0
         # A deployed agent acts without its critic (a training device only): it is never built.
-        self.critic = glorot_mlp([spec.critic_dim, h1, h2, 1]) if with_critic else None
+        # With ``critic_memory`` the critic's input ends with the GRU actor's state (ModelConfig).
+        self.critic_memory = critic_memory and actor_gru
+        critic_in = spec.critic_dim + (h2 if self.critic_memory else 0)
+        self.critic = glorot_mlp([critic_in, h1, h2, 1]) if with_critic else None
         self.comm = glorot_mlp([spec.obs_dim, hc, spec.message_dim]) if spec.message_dim > 0 else None
 
     @property
@@ -152,23 +156,30 @@ class GroupNets(nn.Module):
         return n + z * (h - n)
 
     def logits_sequence(self, obs: torch.Tensor, rc: torch.Tensor, hidden0: torch.Tensor,
-                        keep: torch.Tensor) -> torch.Tensor:
+                        keep: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """A GRU actor's head outputs [T, ..., A] over a whole rollout, ``obs`` [T, ..., D] and ``rc``
         [T, ..., rc]: the state ``hidden0`` [..., H] enters step 0, and step t starts from the state
         times ``keep[t]`` [T, ...] (0 where an episode begins). The same numbers as T calls of
         ``logits``, but the body, the GRU's input projection and the head each run once over all T
-        steps and only the recurrence loops."""
+        steps and only the recurrence loops. Also the states entering steps 0..T [T+1, ..., H] (the
+        last one the state after step T-1, before any reset at T)."""
         x = torch.cat([obs, rc], dim=-1) if rc.shape[-1] else obs
         gates_in = self._gru_input_gates(x)
-        h, states = hidden0, []
+        h, entering, states = hidden0, [], []
         for t in range(x.shape[0]):
-            h = self._gru_step(gates_in[t], h * keep[t].unsqueeze(-1))
+            h = h * keep[t].unsqueeze(-1)
+            entering.append(h)
+            h = self._gru_step(gates_in[t], h)
             states.append(h)
-        return self.actor_head(torch.stack(states))
+        return self.actor_head(torch.stack(states)), torch.stack([*entering, h])
 
     def log_std(self) -> torch.Tensor:
         """A Gaussian head's log standard deviations [num_actions], soft-capped (gaussian_head.py)."""
         return capped_log_std(self.actor_log_std, self.log_std_cap.to(self.actor_log_std.dtype))
 
-    def value(self, critic_in: torch.Tensor) -> torch.Tensor:
+    def value(self, critic_in: torch.Tensor, memory: torch.Tensor | None = None) -> torch.Tensor:
+        """V [...] of ``critic_in`` [..., C], with the GRU state ``memory`` [..., H] where the critic
+        reads it (``critic_memory``)."""
+        if self.critic_memory:
+            critic_in = torch.cat([critic_in, memory], dim=-1)
         return self.critic(critic_in).squeeze(-1)

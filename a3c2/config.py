@@ -121,7 +121,8 @@ class ModelConfig:
     critic_memory: bool = flag("--critic-memory/--critic-no-memory", False)
     """with a GRU actor, the critic also reads the actor's GRU state entering the step, V(h_{t-1}, o)
     (beyond the paper): the value of a phase the observation cannot show (a teammate's find heard
-    earlier). The state enters detached, so the value loss does not train the actor's memory"""
+    earlier). The state enters detached, so the value loss does not train the actor's memory. A
+    feed-forward actor has no state, and the flag then changes nothing"""
     rc_weights: Literal["glorot", "zero"] = "glorot"
     """the actor's first-layer weights on the received messages: glorot (the paper's), or zero, so
     a team starts as its silent twin and heeds messages only as far as training finds them useful"""
@@ -285,8 +286,6 @@ class Config:
         if m.action_dist == "kumaraswamy" and m.action_squash != "clip":
             raise ConfigError(f"--action-squash {m.action_squash} maps a Gaussian sample into the Box; "
                               "--action-dist kumaraswamy draws in [0, 1] and scales itself: give one of them")
-        if m.critic_memory and not m.actor_gru:
-            raise ConfigError("--critic-memory reads the actor's GRU state: it needs --actor-gru")
         if c.per_receiver and c.receive != "slots":
             raise ConfigError("per-receiver messages need receive=slots")
         if c.receive == "roles" and c.topology != "local":

@@ -49,7 +49,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from preset_table import KEY_METRIC  # benchmarks/, this script's folder
+from adopt_run import config_of_command, copy_run, differences, training_seconds  # benchmarks/
+from preset_table import KEY_METRIC
 from reproduce import A3C2, RunFailed, bounds, plot, run_all, run_command, say, stats, write_json
 
 from a3c2.config import config_from_preset
@@ -66,6 +67,8 @@ OURS = ("a3c2", "a3c")
 # only when named in --algorithms, labelled by the suffix.
 OUR_VARIANTS = {"a3c2": (), "a3c": ("--comm-channels", "0"), "a3c2-gae": ("--gae-lambda", "0.95"),
                 "a3c2-central": ("--centralized-critic",), "a3c2-gru": ("--actor-gru",),
+                # the paper's feed-forward actor where the preset has a GRU (hidden reward)
+                "a3c2-ff": ("--no-actor-gru",), "a3c-ff": ("--comm-channels", "0", "--no-actor-gru"),
                 # 4x the updates per env step (MAPPO reuses each sample 12 times): B = 16, not 64
                 "a3c2-b16": ("--envs-per-worker", "16")}
 SMALL_BUDGETS = {"hidden-reward": 100_000, "navigation": 60_000, "pursuit": 60_000, "traffic": 15_000,
@@ -76,6 +79,7 @@ BASELINE_ENV_ARGS = {"mpe-speaker-listener": {"builtin_comm": True}, "mpe-refere
 A3C2_SMALL_BUDGET = ("--envs-per-worker", "16", "--t-max", "5", "--lr", "2e-3")
 BASE_LABELS = {"a3c2": "A3C2 (CC>0)", "a3c": "A3C (CC=0)", "qmix": "QMIX", "vdn": "VDN", "mappo": "MAPPO",
                "ippo": "IPPO", "maddpg": "MADDPG", "iddpg": "IDDPG"}
+MODEL_LABELS = {"ff": "feed-forward"}
 FINAL_FRACTION = 0.1  # the training return is read over the last 10 % of the budget
 CHECKPOINTS = (0.1, 0.5, 1.0)  # fractions of the budget, and of A3C2's wall time, in the tables
 MAX_TIME = 5400.0  # seconds a baseline may train before it is cut (the issue's 90 minutes)
@@ -83,7 +87,7 @@ MAX_TIME = 5400.0  # seconds a baseline may train before it is cut (the issue's 
 
 def label(algorithm: str) -> str:
     base, _, model = algorithm.partition("-")
-    return BASE_LABELS[base] + (f" ({model.upper()})" if model else "")
+    return BASE_LABELS[base] + (f" ({MODEL_LABELS.get(model, model.upper())})" if model else "")
 
 
 def preset_budget(env: str) -> int:
@@ -162,6 +166,29 @@ def train_one(run: Run, episodes: int, logs: Path) -> dict:
                                                    "--json"], log))
     write_json(result_file, result)
     return result | {"reused": False}
+
+
+def adopt(source: Path, runs: list[Run], episodes: int, logs: Path) -> dict:
+    """``source``, a finished ``a3c2 train`` run, as the result of the first run of the sweep that
+    is not done yet and whose command gives exactly its config (benchmarks/adopt_run.py)."""
+    have = json.loads((source / "config.json").read_text())
+    for run in runs:
+        if run.algorithm not in OUR_VARIANTS or (run.run_dir / "result.json").is_file():
+            continue
+        if differences(config_of_command(run.command()), have):
+            continue
+        copy_run(source, run.run_dir)
+        result = {"env": run.env, "algorithm": run.algorithm, "seed": run.seed, "budget": run.budget,
+                  "run": str(run.run_dir), "wall_s": training_seconds(run.run_dir), "command": run.command(),
+                  "adopted_from": str(source), "cut": False,
+                  "final": final_window(run.run_dir, run.budget, KEY_METRIC.get(run.env)),
+                  "greedy": json.loads(run_command([*A3C2, "eval", str(run.run_dir), "--episodes", str(episodes),
+                                                    "--json"], logs / f"{run.run_dir.name}.log"))}
+        write_json(run.run_dir / "result.json", result)
+        say(f"{source} adopted as {run.run_dir.name}")
+        return result
+    print(f"error: --adopt {source}: no run of this sweep left to do has its config", file=sys.stderr)
+    raise SystemExit(2)
 
 
 def describe(r: dict) -> str:
@@ -304,6 +331,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--jobs", type=int, default=2, help="runs at once (each baseline uses one core)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--table-only", action="store_true", help="tables and figures of the runs already in --out")
+    parser.add_argument("--adopt", nargs="+", type=Path, default=[],
+                        help="finished `a3c2 train` runs to take as this sweep's A3C2 runs of the same config "
+                             "(their own wall time), instead of training those again")
     return parser.parse_args(argv)
 
 
@@ -324,6 +354,8 @@ def main(argv=None) -> int:
             for algorithm in algorithms_for(env, args.algorithms)]
     say(f"fig12: {len(runs)} runs, {args.jobs} at a time")
     logs = args.out / "logs"
+    for source in args.adopt:
+        adopt(source, runs, args.episodes, logs)
     if args.table_only:
         results, failures = [json.loads((r.run_dir / "result.json").read_text()) | {"run": str(r.run_dir)}
                              for r in runs if (r.run_dir / "result.json").is_file()], []

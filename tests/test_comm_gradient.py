@@ -5,7 +5,6 @@ import pytest
 import torch
 
 from a3c2.algo.loss import a3c2_loss
-from a3c2.config import ConfigError
 from tests.algo_fixtures import sized_shape, tiny_config, tiny_rollout, tiny_team
 
 
@@ -252,11 +251,15 @@ def test_the_value_loss_does_not_train_the_actors_memory():
         torch.testing.assert_close(grads[1][n], 4.0 * grads[0][n], rtol=1e-12, atol=1e-15, msg=n)
 
 
-def test_critic_memory_needs_a_gru_actor():
-    cfg = tiny_config()
-    cfg.model.critic_memory = True
-    with pytest.raises(ConfigError, match="--actor-gru"):
-        cfg.check()
+def test_critic_memory_leaves_a_feed_forward_critic_as_it_is():
+    """A feed-forward actor has no state to read: the critic keeps V(o), the same numbers."""
+    plain = tiny_config()
+    flagged = tiny_config()
+    flagged.model.critic_memory = True
+    (team, _), (same, _) = tiny_team(plain), tiny_team(flagged)
+    ro = tiny_rollout(plain)
+    assert [p.shape for p in team.parameters()] == [p.shape for p in same.parameters()]
+    torch.testing.assert_close(team.values(ro.critic_in), same.values(ro.critic_in), rtol=0, atol=0)
 
 
 def test_centralized_critic_reads_the_state():

@@ -104,3 +104,37 @@ def test_each_suite_gets_its_own_baselines():
                                                         "mappo-gru", "ippo-gru", "a3c2", "a3c"]
     assert fig12.algorithms_for("mpe-spread", None) == ["maddpg", "iddpg", "a3c2", "a3c"]
     assert fig12.algorithms_for("mpe-spread", ["mappo", "a3c"]) == ["a3c"]
+
+
+def test_a_run_trained_by_hand_has_the_config_of_the_sweeps_run_with_its_seed(tmp_path):
+    from adopt_run import config_of_command, differences
+
+    by_hand = config_of_command(["a3c2", "train", "--preset", "hidden-reward", "--seed", "1", "--out", "x"])
+    sweep = {seed: fig12.Run("hidden-reward", "a3c2", seed, 24_000_000, tmp_path) for seed in (1, 2)}
+    assert differences(config_of_command(sweep[1].command()), by_hand) == []
+    assert differences(config_of_command(sweep[2].command()), by_hand) == ["train.seed"]
+    silent = fig12.Run("hidden-reward", "a3c", 1, 24_000_000, tmp_path).command()
+    assert differences(config_of_command(silent), by_hand) == ["model.comm_channels"]
+
+
+def test_adopting_a_run_copies_it_and_takes_its_own_training_time(tmp_path, monkeypatch):
+    from adopt_run import config_of_command
+
+    source = tmp_path / "by-hand"
+    write_metrics(source, [(12_000_000, 10, 50.0, 0.9), (24_000_000, 10, 80.0, 0.95)])
+    (source / "checkpoint").mkdir()
+    (source / "checkpoint" / "meta.json").write_text("{}")
+    cfg = config_of_command(["a3c2", "train", "--preset", "hidden-reward", "--seed", "2", "--out", "x"])
+    (source / "config.json").write_text(json.dumps(cfg))
+    monkeypatch.setattr(fig12, "run_command", lambda cmd, log: json.dumps({"return_mean": 88.0, "cmd": cmd}))
+    runs = [fig12.Run("hidden-reward", a, s, 24_000_000, tmp_path / "sweep") for s in (1, 2) for a in ("a3c2", "a3c")]
+    result = fig12.adopt(source, runs, 300, tmp_path / "logs")
+    target = tmp_path / "sweep" / "hidden-reward-a3c2-s2"
+    assert result["seed"] == 2 and result["algorithm"] == "a3c2" and result["wall_s"] == 240_000.0
+    assert result["final"]["return"] == 80.0 and result["greedy"]["return_mean"] == 88.0
+    assert result["greedy"]["cmd"][-5:] == ["eval", str(target), "--episodes", "300", "--json"]
+    assert json.loads((target / "result.json").read_text())["adopted_from"] == str(source)
+    assert (target / "checkpoint" / "meta.json").is_file() and (target / "config.json").is_file()
+    with pytest.raises(SystemExit) as stop:  # its one run is taken now
+        fig12.adopt(source, runs, 300, tmp_path / "logs")
+    assert stop.value.code == 2

@@ -5,6 +5,8 @@ with, field by field, except its log cadence, so an adopted run is a run the swe
 The copy keeps the run's config.json, metrics.jsonl and checkpoint; its result.json says where it
 came from and that its wall time is the run's own (from its metrics), which may have shared the
 machine with other work.
+
+    python benchmarks/adopt_run.py docs/runs/hidden-reward-preset/gru-s1 -- a3c2 train --preset hidden-reward --seed 1 --out X
 """
 
 from __future__ import annotations
@@ -60,3 +62,23 @@ def copy_run(source: Path, target: Path) -> None:
     for name in ("config.json", "metrics.jsonl"):
         shutil.copy2(source / name, target / name)
     shutil.copytree(source / "checkpoint", target / "checkpoint", dirs_exist_ok=True)
+
+
+def main(argv=None) -> int:
+    """``adopt_run.py RUN -- a3c2 train ...``: whether RUN trained with the config the command gives."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("run", type=Path)
+    parser.add_argument("command", nargs=argparse.REMAINDER, help="an `a3c2 train` command line, after --")
+    args = parser.parse_args(argv)
+    command = [c for c in args.command if c != "--"]
+    if "train" not in command:
+        parser.error("give an `a3c2 train ...` command after --")
+    diff = differences(config_of_command(command), json.loads((args.run / "config.json").read_text()))
+    print("the same config" if not diff else "differs in " + ", ".join(diff))
+    return 1 if diff else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -138,3 +138,15 @@ def test_adopting_a_run_copies_it_and_takes_its_own_training_time(tmp_path, monk
     with pytest.raises(SystemExit) as stop:  # its one run is taken now
         fig12.adopt(source, runs, 300, tmp_path / "logs")
     assert stop.value.code == 2
+
+
+def test_adopt_run_says_whether_a_run_has_a_commands_config(tmp_path, capsys):
+    import adopt_run
+
+    run = tmp_path / "run"
+    run.mkdir()
+    cfg = adopt_run.config_of_command(["a3c2", "train", "--preset", "navigation", "--seed", "3", "--out", "x"])
+    (run / "config.json").write_text(json.dumps(cfg))
+    assert adopt_run.main([str(run), "--", "a3c2", "train", "--preset", "navigation", "--seed", "3", "--out", "y"]) == 0
+    assert adopt_run.main([str(run), "--", "a3c2", "train", "--preset", "navigation", "--seed", "4", "--out", "y"]) == 1
+    assert capsys.readouterr().out.splitlines() == ["the same config", "differs in train.seed"]

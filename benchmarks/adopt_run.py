@@ -6,7 +6,8 @@ The copy keeps the run's config.json, metrics.jsonl and checkpoint; its result.j
 came from and that its wall time is the run's own (from its metrics), which may have shared the
 machine with other work.
 
-    python benchmarks/adopt_run.py docs/runs/hidden-reward-preset/gru-s1 -- a3c2 train --preset hidden-reward --seed 1 --out X
+    python benchmarks/adopt_run.py docs/runs/hidden-reward-preset/gru-s1 -- \
+        a3c2 train --preset hidden-reward --seed 1 --out X
 """
 
 from __future__ import annotations

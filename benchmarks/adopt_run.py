@@ -12,9 +12,14 @@ machine with other work.
 
 from __future__ import annotations
 
+import argparse
 import json
 import shutil
 from pathlib import Path
+
+from a3c2.cli.options import config_from_options
+from a3c2.cli.train import train
+from a3c2.config import Config
 
 # Fields that change how often a run logs, not what it learns.
 IGNORED = {("train", "log_interval")}
@@ -24,9 +29,6 @@ RUN_ONLY = ("out", "progress", "in_process")
 
 def config_of_command(command: list[str]) -> dict:
     """The config.json an ``a3c2 train`` command line would write, built without training."""
-    from a3c2.cli.options import config_from_options
-    from a3c2.cli.train import train
-
     args = command[command.index("train") + 1:]
     params = {k: v for k, v in train.make_context("train", args).params.items() if k not in RUN_ONLY}
     cfg = config_from_options(params.pop("preset"), params.pop("env_args"), params, params.pop("env_name"),
@@ -37,8 +39,6 @@ def config_of_command(command: list[str]) -> dict:
 def differences(want: dict, have: dict) -> list[str]:
     """``section.field`` of every field in which two config dicts differ (IGNORED aside); ``have``
     read as the project reads a run's config.json (a field added since has its default)."""
-    from a3c2.config import Config
-
     have = Config.from_dict(have).to_dict()
     out = []
     for section in sorted(set(want) | set(have)):
@@ -67,8 +67,6 @@ def copy_run(source: Path, target: Path) -> None:
 
 def main(argv=None) -> int:
     """``adopt_run.py RUN -- a3c2 train ...``: whether RUN trained with the config the command gives."""
-    import argparse
-
     parser = argparse.ArgumentParser(description=main.__doc__)
     parser.add_argument("run", type=Path)
     parser.add_argument("command", nargs=argparse.REMAINDER, help="an `a3c2 train` command line, after --")

@@ -151,21 +151,24 @@ def train_one(run: Run, episodes: int, logs: Path) -> dict:
     if result_file.is_file():  # its run directory is where it lies now (a sweep's runs may be moved)
         return json.loads(result_file.read_text()) | {"reused": True, "run": str(run.run_dir)}
     log = logs / f"{run.run_dir.name}.log"
-    command = run.command()
     start = time.monotonic()
-    run_command(command, log)
+    run_command(run.command(), log)
     wall = time.monotonic() - start
-    metric = KEY_METRIC.get(run.env)
     timing = run.run_dir / "timing.json"
     cut = json.loads(timing.read_text()).get("cut", False) if timing.is_file() else False
+    return record_result(run, wall, cut, episodes, log) | {"reused": False}
+
+
+def record_result(run: Run, wall: float, cut: bool, episodes: int, log: Path, **extra) -> dict:
+    """The finished run's result.json: its final training window, and A3C2's greedy eval."""
     result = {"env": run.env, "algorithm": run.algorithm, "seed": run.seed, "budget": run.budget,
-              "run": str(run.run_dir), "wall_s": wall, "command": command, "cut": cut,
-              "final": final_window(run.run_dir, run.budget, metric)}
+              "run": str(run.run_dir), "wall_s": wall, "command": run.command(), **extra, "cut": cut,
+              "final": final_window(run.run_dir, run.budget, KEY_METRIC.get(run.env))}
     if run.algorithm in OUR_VARIANTS:
         result["greedy"] = json.loads(run_command([*A3C2, "eval", str(run.run_dir), "--episodes", str(episodes),
                                                    "--json"], log))
-    write_json(result_file, result)
-    return result | {"reused": False}
+    write_json(run.run_dir / "result.json", result)
+    return result
 
 
 def adopt(source: Path, runs: list[Run], episodes: int, logs: Path) -> dict:
@@ -178,13 +181,8 @@ def adopt(source: Path, runs: list[Run], episodes: int, logs: Path) -> dict:
         if differences(config_of_command(run.command()), have):
             continue
         copy_run(source, run.run_dir)
-        result = {"env": run.env, "algorithm": run.algorithm, "seed": run.seed, "budget": run.budget,
-                  "run": str(run.run_dir), "wall_s": training_seconds(run.run_dir), "command": run.command(),
-                  "adopted_from": str(source), "cut": False,
-                  "final": final_window(run.run_dir, run.budget, KEY_METRIC.get(run.env)),
-                  "greedy": json.loads(run_command([*A3C2, "eval", str(run.run_dir), "--episodes", str(episodes),
-                                                    "--json"], logs / f"{run.run_dir.name}.log"))}
-        write_json(run.run_dir / "result.json", result)
+        result = record_result(run, training_seconds(run.run_dir), False, episodes,
+                               logs / f"{run.run_dir.name}.log", adopted_from=str(source))
         say(f"{source} adopted as {run.run_dir.name}")
         return result
     print(f"error: --adopt {source}: no run of this sweep left to do has its config", file=sys.stderr)

@@ -194,7 +194,15 @@ class TrainConfig:
     """constant; or linear: the learning rate falls with the run's env steps, to 0 at max_steps,
     so the last updates settle the policy instead of moving it as much as the first"""
     entropy_beta: float = 0.01
-    """entropy weight beta"""
+    """entropy weight beta (with entropy_target > 0, its starting value and floor)"""
+    entropy_target: float = 0.0
+    """0: beta stays entropy_beta. Above 0, nats per agent step: each worker adapts beta after
+    every rollout so that the policy's mean entropy holds at or above this level (beta grows while
+    the entropy is below it and shrinks back to entropy_beta while above), as SAC tunes its
+    temperature; a policy then cannot turn deterministic early and stop exploring
+    (a3c2/algo/entropy_weight.py)"""
+    entropy_beta_rate: float = 0.05
+    """with entropy_target: the step of ln(beta) per rollout per nat of entropy off the target"""
     comm_gradient: Literal["through", "stop"] = "through"
     """through (the paper's): the receivers' policy loss trains the sender's communication network
     through the message; stop: messages are heard but detached, so the communication network keeps
@@ -303,6 +311,10 @@ class Config:
             raise ConfigError(f"--comm-lr-scale must be >= 0, got {t.comm_lr_scale}")
         if t.max_time < 0 or t.max_grad_norm <= 0 or t.entropy_beta < 0:
             raise ConfigError("max_time and entropy_beta must be >= 0, max_grad_norm > 0")
+        if t.entropy_target < 0 or t.entropy_beta_rate < 0:
+            raise ConfigError("--entropy-target and --entropy-beta-rate must be >= 0")
+        if t.entropy_target > 0 and t.entropy_beta <= 0:
+            raise ConfigError("--entropy-target adapts beta by factors: give it a starting --entropy-beta > 0")
         return self
 
     def to_dict(self) -> dict:

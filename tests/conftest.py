@@ -27,10 +27,11 @@ TIERS = {
     "unit": """
         test_baselines_team_arrays test_benchmarks_import test_channel test_checkpoint
         test_comm_gradient test_continuous_spread test_dependencies test_deploy_agent_node
-        test_deploy_inbox test_doc_links test_env_contract test_env_mpe test_env_traffic test_fast_paths
-        test_hidden_reward_gathering test_optimizer
+        test_deploy_inbox test_doc_links test_entropy_weight test_env_contract test_env_mpe test_env_traffic
+        test_fast_paths test_hidden_reward_gathering test_optimizer
         test_fig12 test_kumaraswamy_head test_layering test_lint test_mpe2_contract
-        test_own_env_pettingzoo test_reference_anchor test_relay_core test_results_records test_returns test_rollout
+        test_own_env_pettingzoo test_reference_anchor test_relay_core test_results_figures test_results_records
+        test_returns test_rollout
         test_run_dir test_sample_efficiency test_seeding test_server_coalesce test_server_core test_team
         test_wire""",
     "integration": """

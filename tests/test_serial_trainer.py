@@ -2,6 +2,8 @@
 not overlapped, the server's networks after N pushes are the serial trainer's after N updates,
 bit for bit; and it learns."""
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -51,7 +53,8 @@ def pushed_through_the_server(cfg, updates: int) -> dict:
     ("hidden-reward", {"model.actor_gru": True, "train.comm_lr_scale": 0.5}),
     ("traffic", {}),  # cars join and leave: absent agents, a role missing from a rollout
     ("hidden-reward", {"train.lr_schedule": "linear", "train.max_steps": 200}),
-], ids=["noisy-channel", "gru-comm-lr", "traffic", "linear-lr"])
+    ("hidden-reward", {"train.entropy_target": 2.0, "train.entropy_beta_rate": 1.0}),
+], ids=["noisy-channel", "gru-comm-lr", "traffic", "linear-lr", "entropy-target"])
 def test_serial_updates_are_the_servers_bit_for_bit(preset, overrides):
     cfg = small(preset, **overrides)
     serial = train_serial(cfg, updates=UPDATES).team.param_arrays()
@@ -76,3 +79,18 @@ def test_serial_updates_change_the_networks_and_count_env_steps():
 def test_serial_training_stops_at_the_step_budget():
     run = train_serial(small("hidden-reward", **{"train.max_steps": 50}))
     assert run.env_steps == 60 and run.updates == 3  # whole rollouts of 20 env steps, the last past 50
+
+
+def test_an_entropy_target_above_the_policys_entropy_raises_beta_every_update():
+    # ln 5 = 1.61 nats is the most a hidden-reward agent's policy can have: a target of 2 is never met
+    cfg = small("hidden-reward", **{"train.entropy_target": 2.0, "train.entropy_beta_rate": 1.0})
+    run = train_serial(cfg, updates=UPDATES)
+    betas = [h["loss/entropy_beta"] for h in run.history]
+    expected, beta = [], cfg.train.entropy_beta
+    for h in run.history:  # each update's loss used the beta that the updates before it left
+        expected.append(beta)
+        beta *= math.exp(1.0 * (2.0 - h["loss/entropy"]))
+    assert betas == pytest.approx(expected) and betas[0] == 0.01 and betas[1] > betas[0]
+    fixed = train_serial(small("hidden-reward"), updates=UPDATES).team.param_arrays()
+    adapted = run.team.param_arrays()
+    assert any(not np.array_equal(fixed[g][n], adapted[g][n]) for g in fixed for n in fixed[g])

@@ -16,6 +16,7 @@ import torch
 
 import envs
 from a3c2.algo.build_team import build_channel, build_team
+from a3c2.algo.entropy_weight import EntropyWeight
 from a3c2.algo.env_shape import EnvShape
 from a3c2.algo.episode_stats import EpisodeStats
 from a3c2.algo.gradients import rollout_gradients, summed_gradients
@@ -59,6 +60,7 @@ class WorkerLoop:
         self.team = build_team(cfg, shape, seed)
         self.channel = build_channel(cfg, shape)
         self.collector = RolloutCollector(cfg, self.team, self.vec, seed)
+        self.entropy_weight = EntropyWeight(cfg.train)
         return self.team.shapes()
 
     def run_once(self) -> bool:
@@ -82,7 +84,10 @@ class WorkerLoop:
     def _rollout_gradients(self):
         """One rollout's clipped gradient; its statistics wait for the next report."""
         ro = self.collector.collect(self.cfg.train.t_max)
-        grads, losses = rollout_gradients(self.team, self.channel, ro, self.cfg.train)
+        weight = self.entropy_weight
+        grads, losses = rollout_gradients(self.team, self.channel, ro, self.cfg.train, weight.beta)
+        losses = {**losses, **weight.stats()}
+        weight.observe(losses["loss/entropy"])
         self._unreported.append(WorkerReport(
             self.worker_id, ro.env_steps, ro.agent_steps, EpisodeStats.of(ro.episodes), losses,
             ro.messages_attempted, ro.messages_lost))

@@ -21,22 +21,25 @@ def clip_grad_norm(grads: list[torch.Tensor], max_norm: float) -> torch.Tensor:
     return norm
 
 
-def backward_clipped(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig) -> dict[str, float]:
+def backward_clipped(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig,
+                     entropy_beta: float | None = None) -> dict[str, float]:
     """The A3C2 loss of one rollout, its gradient in each parameter's ``.grad`` (fresh, then clipped
-    to ``cfg.max_grad_norm``), and its statistics. A parameter the loss never reaches keeps None."""
+    to ``cfg.max_grad_norm``), and its statistics. A parameter the loss never reaches keeps None.
+    ``entropy_beta``: an adapted entropy weight in place of the config's."""
     params = team.param_list()
     for p in params:
         p.grad = None
-    parts = a3c2_loss(team, channel, ro, cfg)
+    parts = a3c2_loss(team, channel, ro, cfg, entropy_beta)
     parts.total.backward()
     norm = clip_grad_norm([p.grad for p in params if p.grad is not None], cfg.max_grad_norm)
     return {**parts.stats(), "loss/grad_norm": float(norm)}
 
 
-def rollout_gradients(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig):
+def rollout_gradients(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig,
+                      entropy_beta: float | None = None):
     """Gradients of the A3C2 loss as numpy arrays {group: {name: array}} (zeros where the loss never
     reaches a parameter), and statistics."""
-    stats = backward_clipped(team, channel, ro, cfg)
+    stats = backward_clipped(team, channel, ro, cfg, entropy_beta)
     return team.grad_arrays(), stats
 
 

@@ -73,7 +73,11 @@ def advantages(ro: Rollout, values: torch.Tensor, cfg: TrainConfig) -> torch.Ten
     return target - values[:-1]
 
 
-def a3c2_loss(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig) -> LossParts:
+def a3c2_loss(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig,
+              entropy_beta: float | None = None) -> LossParts:
+    """The loss of one rollout; ``entropy_beta`` (an adapted beta, a3c2/algo/entropy_weight.py)
+    in place of ``cfg.entropy_beta`` where given."""
+    beta = cfg.entropy_beta if entropy_beta is None else entropy_beta
     logits, memory = policy_logits(team, channel, ro, cfg.comm_gradient)
     # A critic with the actor's memory reads it detached: the value loss leaves the GRU to the policy.
     values = team.values(ro.critic_in, memory.detach() if memory is not None else None)  # [T+1, B, J]
@@ -94,5 +98,5 @@ def a3c2_loss(team: Team, channel: Channel, ro: Rollout, cfg: TrainConfig) -> Lo
     policy = -(taken * advantage.detach() * mask).sum() / n
     value = (advantage.pow(2) * mask).sum() / n
     mean_entropy = (entropy * mask).sum() / n
-    total = policy + cfg.value_coef * value - cfg.entropy_beta * mean_entropy
+    total = policy + cfg.value_coef * value - beta * mean_entropy
     return LossParts(total, policy.detach(), value.detach(), mean_entropy.detach())

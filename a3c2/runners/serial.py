@@ -25,6 +25,7 @@ import torch
 
 import envs
 from a3c2.algo.build_team import build_channel, build_team
+from a3c2.algo.entropy_weight import EntropyWeight
 from a3c2.algo.env_shape import EnvShape
 from a3c2.algo.gradients import backward_clipped
 from a3c2.algo.optimizer import FusedAdam, team_optimizer, update_learning_rate
@@ -56,11 +57,13 @@ def train_serial(cfg: Config, updates: int | None = None, on_update=None) -> Ser
     channel = build_channel(cfg, shape)  # the loss's channel: credit stops at a team's edge
     collector = RolloutCollector(cfg, team, vec, worker_seed)
     optimizer = team_optimizer(team, cfg.train)
+    entropy_weight = EntropyWeight(cfg.train)
     run = SerialRun(team)
     try:
         while not finished(cfg, run, updates):
             rollout = collector.collect(cfg.train.t_max)
-            losses = learn(team, channel, rollout, optimizer, cfg)
+            losses = {**learn(team, channel, rollout, optimizer, cfg, entropy_weight.beta), **entropy_weight.stats()}
+            entropy_weight.observe(losses["loss/entropy"])
             run.env_steps += rollout.env_steps
             run.updates += 1
             run.episodes += rollout.episodes
@@ -79,10 +82,11 @@ def finished(cfg: Config, run: SerialRun, updates: int | None) -> bool:
     return run.env_steps >= cfg.train.max_steps
 
 
-def learn(team: Team, channel, rollout, optimizer: FusedAdam, cfg: Config) -> dict[str, float]:
+def learn(team: Team, channel, rollout, optimizer: FusedAdam, cfg: Config,
+          entropy_beta: float | None = None) -> dict[str, float]:
     """One update from one rollout: the loss, its gradient clipped (as a worker computes it), one
     Adam step."""
-    losses = backward_clipped(team, channel, rollout, cfg.train)
+    losses = backward_clipped(team, channel, rollout, cfg.train, entropy_beta)
     for p in team.param_list():
         # A parameter the loss never reaches (a role absent from this rollout) still takes Adam's
         # step on a zero gradient, as on the server, which receives zeros for it.

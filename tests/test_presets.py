@@ -42,11 +42,12 @@ def test_presets_keep_table1_architecture_and_fit_two_cores(name):
     # Every value that departs from the paper is recorded beside it, and a measured result is there.
     row = preset_row(name)
     assert set(row["paper"]) <= {"gamma", "lr", "workers", "envs_per_worker", "t_max", "centralized_critic",
-                                 "lr_schedule", "entropy_beta", "comm_lr_scale", "actor_gru"}
+                                 "lr_schedule", "entropy_beta", "comm_lr_scale", "actor_gru", "entropy_target"}
     paper_cfg = config_from_preset(name, paper=True).check()
     assert not paper_cfg.model.centralized_critic and paper_cfg.train.t_max == 25
     assert not paper_cfg.model.actor_gru  # the paper's actor is feed-forward
     assert paper_cfg.train.lr_schedule == "constant" and paper_cfg.train.entropy_beta == 0.01
+    assert paper_cfg.train.entropy_target == 0.0  # the paper's beta is fixed
     assert paper_cfg.train.comm_lr_scale == 1.0  # the paper's one learning rate for every network
     assert row["expected"] and "TBD" not in row["expected"]
 

@@ -67,8 +67,12 @@ OURS = ("a3c2", "a3c")
 # only when named in --algorithms, labelled by the suffix.
 OUR_VARIANTS = {"a3c2": (), "a3c": ("--comm-channels", "0"), "a3c2-gae": ("--gae-lambda", "0.95"),
                 "a3c2-central": ("--centralized-critic",), "a3c2-gru": ("--actor-gru",),
-                # the paper's feed-forward actor where the preset has a GRU (hidden reward)
-                "a3c2-ff": ("--no-actor-gru",), "a3c-ff": ("--comm-channels", "0", "--no-actor-gru"),
+                # the paper's fixed entropy weight where the preset holds the entropy (hidden reward)
+                "a3c2-fixedbeta": ("--entropy-target", "0"),
+                "a3c-fixedbeta": ("--comm-channels", "0", "--entropy-target", "0"),
+                # the paper's feed-forward actor (and fixed weight) where the preset has a GRU (hidden reward)
+                "a3c2-ff": ("--no-actor-gru", "--entropy-target", "0"),
+                "a3c-ff": ("--comm-channels", "0", "--no-actor-gru", "--entropy-target", "0"),
                 # 4x the updates per env step (MAPPO reuses each sample 12 times): B = 16, not 64
                 "a3c2-b16": ("--envs-per-worker", "16")}
 SMALL_BUDGETS = {"hidden-reward": 100_000, "navigation": 60_000, "pursuit": 60_000, "traffic": 15_000,
@@ -79,7 +83,7 @@ BASELINE_ENV_ARGS = {"mpe-speaker-listener": {"builtin_comm": True}, "mpe-refere
 A3C2_SMALL_BUDGET = ("--envs-per-worker", "16", "--t-max", "5", "--lr", "2e-3")
 BASE_LABELS = {"a3c2": "A3C2 (CC>0)", "a3c": "A3C (CC=0)", "qmix": "QMIX", "vdn": "VDN", "mappo": "MAPPO",
                "ippo": "IPPO", "maddpg": "MADDPG", "iddpg": "IDDPG"}
-MODEL_LABELS = {"ff": "feed-forward"}
+MODEL_LABELS = {"ff": "feed-forward", "fixedbeta": "GRU, fixed entropy weight"}
 FINAL_FRACTION = 0.1  # the training return is read over the last 10 % of the budget
 CHECKPOINTS = (0.1, 0.5, 1.0)  # fractions of the budget, and of A3C2's wall time, in the tables
 MAX_TIME = 5400.0  # seconds a baseline may train before it is cut (the issue's 90 minutes)

@@ -55,7 +55,8 @@ def test_the_loss_uses_the_weight_it_is_given():
     given = a3c2_loss(team, channel, ro, cfg.train, entropy_beta=0.3)
     assert float(given.entropy) == pytest.approx(float(fixed.entropy)) and float(fixed.entropy) > 0
     # total = policy + c * value - beta * entropy: only the last term moves
-    assert float(fixed.total - given.total) == pytest.approx((0.3 - cfg.train.entropy_beta) * float(fixed.entropy))
+    moved = float((fixed.total - given.total).detach())
+    assert moved == pytest.approx((0.3 - cfg.train.entropy_beta) * float(fixed.entropy))
 
 
 @pytest.mark.parametrize("fields, message", [

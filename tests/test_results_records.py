@@ -54,7 +54,7 @@ def test_a_number_changed_in_a_record_or_in_the_docs_is_caught(tmp_path):
     assert any("presets.toml" in p for p in results.problems(root))
     shutil.copy(ROOT / "docs/results/preset-navigation.json", record)
     readme = root / "README.md"
-    readme.write_text(readme.read_text().replace("87.60 ± 6.14", "87.61 ± 6.14"))
+    readme.write_text(readme.read_text().replace("90.7 ± 2.7 over seeds 1-5", "90.8 ± 2.7 over seeds 1-5"))
     assert any("README.md" in p for p in results.problems(root))
 
 

@@ -40,8 +40,11 @@ def test_workers_behind_a_relay_train_and_carry_on_when_it_is_killed(processes):
     workers = [processes.worker(f"w{i}", run, relay_end, "--relay", "r1") for i in range(2)]
     client = Client(server_end, run)
     try:
+        # The statistics travel apart from the pushes (a report every 0.1 s), so a status can count
+        # five pushes of each worker before their first report: wait for both.
         through = wait_for(lambda: (s := client.status()) and all(worker_updates(s, f"w{i}") >= 5 for i in range(2))
-                           and relay_status(s)["alive"] and s, TIMEOUT_S, "both workers to push through the relay")
+                           and relay_status(s)["alive"] and s.get("env_steps", 0) > 0 and s, TIMEOUT_S,
+                           "both workers to push and report through the relay")
         # Every gradient came through the relay (the workers were told of the server only through
         # it, and ask it first): the server counts each worker's pushes, and the relay's forwards and what they carried.
         r = relay_status(through)
@@ -49,7 +52,7 @@ def test_workers_behind_a_relay_train_and_carry_on_when_it_is_killed(processes):
                                                                        for i in range(2))
         assert 1 <= r["forwards_applied"] <= r["pushes_applied"]
         assert through["workers_alive"] == 2  # the workers' liveliness crosses the relay
-        assert through["env_steps"] > 0  # and their statistics
+        assert through["env_steps"] > 0  # and their statistics (waited for above: a timeout there if they never come)
         shown = subprocess.run([*A3C2, "status", "--run", run, "--connect", server_end], capture_output=True,
                                text=True, timeout=60)
         assert shown.returncode == 0 and re.search(r"relays: r1 \(alive, \d+ forwards of \d+ pushes\)", shown.stdout)

@@ -130,3 +130,19 @@ def test_runs_that_repeat_a_seed_are_counted_as_runs_and_seeds(tmp_path):
     # The quick start run again (seed 0 each time) and seeds 1-2: one curve of four runs, three seeds.
     runs = [make_run(tmp_path, f"r{i}", 20, seed, [(0, 0.0), (10, 1.0)]) for i, seed in enumerate((0, 0, 1, 2))]
     assert [g.label for g in group_runs([load_run(r) for r in runs])] == ["hidden-reward (4 runs, 3 seeds)"]
+
+
+def test_many_curves_put_the_legend_beside_the_axes_not_over_them(tmp_path):
+    def legend_right_of_axes(n):
+        runs = [make_run(tmp_path, f"n{n}-cc{cc}", cc, 1, [(0, 0.0), (10, float(cc))]) for cc in range(n)]
+        fig = draw_groups(group_runs([load_run(r) for r in runs]), "env_steps", "return_mean")
+        fig.canvas.draw()
+        ax = fig.axes[0]
+        legend, box = ax.get_legend().get_window_extent(), ax.get_window_extent()
+        import matplotlib.pyplot as plt  # draw_groups has chosen the headless backend
+
+        plt.close(fig)
+        return len(ax.get_legend().get_texts()), legend.x0 >= box.x1
+
+    assert legend_right_of_axes(3) == (3, False)
+    assert legend_right_of_axes(7) == (7, True)

@@ -17,6 +17,7 @@ from a3c2.config import Config, ConfigError, dotted_fields
 
 X_AXES = {"env_steps": "env steps (millions)", "episodes": "episodes (thousands)", "time": "wall time (s)"}
 X_SCALE = {"env_steps": 1e6, "episodes": 1e3, "time": 1.0}  # the x axis in the unit its label names
+LEGEND_INSIDE_MAX = 6
 # The y axis in words: every curve is read from the training episodes, whose actions are sampled.
 METRIC_WORDS = {
     "return_mean": "training return", "env/min_dist_sum": "distance sum to the landmarks, per step",
@@ -173,7 +174,9 @@ def draw_groups(groups: list[Group], x: str, metric: str, title: str | None = No
     matplotlib.use("Agg")  # headless: no display is needed or used
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
+    # Past this many curves a legend inside the axes hides some of them: it goes beside the axes.
+    outside = len(groups) > LEGEND_INSIDE_MAX
+    fig, ax = plt.subplots(figsize=(10 if outside else 7, 4.5), dpi=120)
     for group in groups:
         grid, mean, std = group.curve(x, metric)
         grid = grid / X_SCALE[x]
@@ -193,7 +196,10 @@ def draw_groups(groups: list[Group], x: str, metric: str, title: str | None = No
     ax.ticklabel_format(axis="both", style="plain", useOffset=False)  # no "1e7" above an axis
     ax.set_title(title or default_title(groups))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if outside:
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    else:
+        ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
 

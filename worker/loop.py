@@ -84,10 +84,8 @@ class WorkerLoop:
     def _rollout_gradients(self):
         """One rollout's clipped gradient; its statistics wait for the next report."""
         ro = self.collector.collect(self.cfg.train.t_max)
-        weight = self.entropy_weight
-        grads, losses = rollout_gradients(self.team, self.channel, ro, self.cfg.train, weight.beta)
-        losses = {**losses, **weight.stats()}
-        weight.observe(losses["loss/entropy"])
+        grads, losses = rollout_gradients(self.team, self.channel, ro, self.cfg.train, self.entropy_weight.beta)
+        losses = self.entropy_weight.after_rollout(losses)
         self._unreported.append(WorkerReport(
             self.worker_id, ro.env_steps, ro.agent_steps, EpisodeStats.of(ro.episodes), losses,
             ro.messages_attempted, ro.messages_lost))

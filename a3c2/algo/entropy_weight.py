@@ -35,6 +35,12 @@ class EntropyWeight:
         """The beta in use, for the metrics, when it adapts."""
         return {"loss/entropy_beta": self.beta} if self.adaptive else {}
 
+    def after_rollout(self, losses: dict[str, float]) -> dict[str, float]:
+        """A rollout's loss statistics with the beta its loss used, then beta moved by its entropy."""
+        logged = {**losses, **self.stats()}
+        self.observe(losses["loss/entropy"])
+        return logged
+
     def observe(self, entropy: float) -> float:
         """Move beta by exp(rate * (target - entropy)), within [the configured beta, BETA_MAX]; the
         new beta."""

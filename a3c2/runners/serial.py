@@ -62,8 +62,7 @@ def train_serial(cfg: Config, updates: int | None = None, on_update=None) -> Ser
     try:
         while not finished(cfg, run, updates):
             rollout = collector.collect(cfg.train.t_max)
-            losses = {**learn(team, channel, rollout, optimizer, cfg, entropy_weight.beta), **entropy_weight.stats()}
-            entropy_weight.observe(losses["loss/entropy"])
+            losses = entropy_weight.after_rollout(learn(team, channel, rollout, optimizer, cfg, entropy_weight.beta))
             run.env_steps += rollout.env_steps
             run.updates += 1
             run.episodes += rollout.episodes

@@ -24,7 +24,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from a3c2.tools.results import ROOT, load_records, quantity, resolve
+from a3c2.tools.results import ROOT, _mean, _std, load_records, quantity, resolve
 
 FIGURES = Path("docs/figures")
 BOUND_STYLES = {"random": ("grey", ":"), "scripted": ("tab:green", "--"), "oracle": ("black", "--")}
@@ -62,9 +62,8 @@ def mean_and_bar(q: dict) -> tuple[float, float, bool]:
     """The mean, its bar (se over runs, else the recorded std) and whether runs were kept."""
     vals = q.get("values")
     if vals:
-        m = sum(vals) / len(vals)
-        sd = math.sqrt(sum((v - m) ** 2 for v in vals) / (len(vals) - 1)) if len(vals) > 1 else 0.0
-        return m, sd / math.sqrt(len(vals)), True
+        se = _std(vals) / math.sqrt(len(vals)) if len(vals) > 1 else 0.0
+        return _mean(vals), se, True
     return float(q["mean"]), float(q.get("std", 0.0)), False
 
 

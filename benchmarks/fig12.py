@@ -58,7 +58,12 @@ from a3c2.config import config_from_preset
 BASELINES_SCRIPT = Path(__file__).resolve().parent / "baselines.py"
 POC = ("hidden-reward", "navigation", "pursuit", "traffic")
 # Table 2's pair, then Fig. 13's: Cooperative Reference and Tag against the learned prey.
-MPE = ("mpe-spread", "mpe-speaker-listener", "mpe-reference", "mpe-tag-duel")
+MPE = ("mpe-spread", "mpe-speaker-listener", "mpe-reference", "mpe-tag-duel", "mpe-tag-learned-prey")
+# An env of the sweep that is a preset with env arguments of its own: Fig. 13's Tag against a
+# learned prey is the mpe-tag preset with its prey frozen from a self-play run of mpe-tag-duel
+# (docs/RESULTS.md, "Tag with a learned prey"), every algorithm training predators against it.
+# Paths are from the repository's root, where fig12.py runs.
+SCENARIOS = {"mpe-tag-learned-prey": ("mpe-tag", {"prey_policy": "docs/runs/mixed-motive/tag-learned-prey/prey1"})}
 RECURRENT = "-gru"  # an algorithm key with it runs BenchMARL's GRU model (benchmarks/baselines.py --model gru)
 POC_ALGORITHMS = ("qmix", "vdn", "mappo", "ippo", "qmix-gru", "vdn-gru", "mappo-gru", "ippo-gru")
 MPE_ALGORITHMS = ("maddpg", "iddpg")
@@ -77,7 +82,7 @@ OUR_VARIANTS = {"a3c2": (), "a3c": ("--comm-channels", "0"), "a3c2-gae": ("--gae
                 "a3c2-b16": ("--envs-per-worker", "16")}
 SMALL_BUDGETS = {"hidden-reward": 100_000, "navigation": 60_000, "pursuit": 60_000, "traffic": 15_000,
                  "mpe-spread": 40_000, "mpe-speaker-listener": 40_000, "mpe-reference": 40_000,
-                 "mpe-tag-duel": 40_000}
+                 "mpe-tag-duel": 40_000, "mpe-tag-learned-prey": 40_000}
 MIN_PRESET_BUDGET = 5_000_000
 BASELINE_ENV_ARGS = {"mpe-speaker-listener": {"builtin_comm": True}, "mpe-reference": {"builtin_comm": True}}
 A3C2_SMALL_BUDGET = ("--envs-per-worker", "16", "--t-max", "5", "--lr", "2e-3")
@@ -94,9 +99,23 @@ def label(algorithm: str) -> str:
     return BASE_LABELS[base] + (f" ({MODEL_LABELS.get(model, model.upper())})" if model else "")
 
 
+def preset_of(env: str) -> str:
+    """The preset an env of the sweep runs: itself, or a scenario's."""
+    return SCENARIOS.get(env, (env, {}))[0]
+
+
+def scenario_args(env: str) -> dict:
+    """Env arguments a scenario adds to its preset's ({} for a preset)."""
+    return SCENARIOS.get(env, (env, {}))[1]
+
+
+def key_metric(env: str) -> str | None:
+    return KEY_METRIC.get(config_from_preset(preset_of(env)).env.name)
+
+
 def preset_budget(env: str) -> int:
     """The A3C2 preset's env steps, or MIN_PRESET_BUDGET where that is larger."""
-    return max(config_from_preset(env).train.max_steps, MIN_PRESET_BUDGET)
+    return max(config_from_preset(preset_of(env)).train.max_steps, MIN_PRESET_BUDGET)
 
 
 def budget_of(env: str, budgets: str, fixed: int | None) -> int:
@@ -120,19 +139,25 @@ class Run:
         return self.out / f"{self.env}-{self.algorithm}-s{self.seed}"
 
     def command(self) -> list[str]:
-        preset = config_from_preset(self.env)
+        preset = config_from_preset(preset_of(self.env))
+        extra = scenario_args(self.env)
         if self.algorithm in OUR_VARIANTS:
             rollouts = A3C2_SMALL_BUDGET if self.small else ()
-            return [*A3C2, "train", "--preset", self.env, *OUR_VARIANTS[self.algorithm], *rollouts,
+            return [*A3C2, "train", "--preset", preset_of(self.env), *env_arg_flags(extra),
+                    *OUR_VARIANTS[self.algorithm], *rollouts,
                     "--max-steps", str(self.budget), "--seed", str(self.seed),
                     "--log-interval", "0.1" if self.small else "5", "--out", str(self.run_dir), "--no-progress"]
         algorithm, _, model = self.algorithm.partition("-")
-        env_args = {**preset.env.kwargs, **BASELINE_ENV_ARGS.get(self.env, {})}
+        env_args = {**preset.env.kwargs, **extra, **BASELINE_ENV_ARGS.get(self.env, {})}
         return [sys.executable, str(BASELINES_SCRIPT), algorithm, "--model", model or "mlp", "--env", preset.env.name,
-                *[f"--env-arg={k}={json.dumps(v)}" for k, v in env_args.items()],
+                *env_arg_flags(env_args),
                 "--max-steps", str(self.budget), "--max-time", f"{self.max_time:g}", "--seed", str(self.seed),
                 "--log-interval", "2" if self.small else "10",
                 f"--set=experiment.gamma={preset.train.gamma}", "--out", str(self.run_dir)]
+
+
+def env_arg_flags(env_args: dict) -> list[str]:
+    return [f"--env-arg={k}={json.dumps(v)}" for k, v in env_args.items()]
 
 
 def final_window(run_dir: Path, budget: int, metric: str | None) -> dict:
@@ -167,7 +192,7 @@ def record_result(run: Run, wall: float, cut: bool, episodes: int, log: Path, **
     """The finished run's result.json: its final training window, and A3C2's greedy eval."""
     result = {"env": run.env, "algorithm": run.algorithm, "seed": run.seed, "budget": run.budget,
               "run": str(run.run_dir), "wall_s": wall, "command": run.command(), **extra, "cut": cut,
-              "final": final_window(run.run_dir, run.budget, KEY_METRIC.get(run.env))}
+              "final": final_window(run.run_dir, run.budget, key_metric(run.env))}
     if run.algorithm in OUR_VARIANTS:
         result["greedy"] = json.loads(run_command([*A3C2, "eval", str(run.run_dir), "--episodes", str(episodes),
                                                    "--json"], log))
@@ -369,8 +394,8 @@ def main(argv=None) -> int:
         rows = rows_of(env, algorithms_for(env, args.algorithms), results)
         if not rows:
             continue
-        bound = bounds(env, 1000, args.out)
-        tables[env] = {"budget": budget_of(env, args.budgets, args.budget), "metric": KEY_METRIC.get(env), "rows": rows,
+        bound = bounds(preset_of(env), 1000, args.out, scenario_args(env), name=env)
+        tables[env] = {"budget": budget_of(env, args.budgets, args.budget), "metric": key_metric(env), "rows": rows,
                        "bounds": bound, "figure": figure(env, rows, bound, args.out)}
     write_json(args.out / "fig12.json", {"tables": tables, "failures": failures, "eval_episodes": args.episodes})
     (args.out / "fig12.md").write_text(markdown(tables, args.episodes))

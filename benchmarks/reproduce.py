@@ -235,9 +235,12 @@ def run_all(tasks: list, jobs: int, describe) -> tuple[list, list[str]]:
 
 # --- bounds, statistics, table, figure ----------------------------------------------------------
 
-def bounds(preset: str, episodes: int, out: Path) -> dict:
-    """{policy: eval-like dict} from ``a3c2 bounds`` (cached in OUT), or {} where it does not exist."""
-    cache = out / f"{preset}-bounds-{episodes}.json"
+def bounds(preset: str, episodes: int, out: Path, env_args: dict | None = None, name: str | None = None) -> dict:
+    """{policy: eval-like dict} from ``a3c2 bounds`` of the preset's env with ``env_args`` added
+    (cached in OUT as NAME-bounds-EPISODES.json, NAME the preset's by default), or {} where it
+    does not exist."""
+    name = name or preset
+    cache = out / f"{name}-bounds-{episodes}.json"
     if cache.is_file():
         return json.loads(cache.read_text())
     from a3c2.cli import main as cli
@@ -246,8 +249,9 @@ def bounds(preset: str, episodes: int, out: Path) -> dict:
         say("a3c2 bounds is not available here: no random/oracle bounds")
         return {}
     try:
-        raw = json.loads(run_command([*A3C2, "bounds", "--preset", preset, "--episodes", str(episodes), "--json"],
-                                     out / "logs" / f"{preset}-bounds.log"))
+        flags = [f"--env-arg={k}={json.dumps(v)}" for k, v in (env_args or {}).items()]
+        raw = json.loads(run_command([*A3C2, "bounds", "--preset", preset, *flags, "--episodes", str(episodes),
+                                      "--json"], out / "logs" / f"{name}-bounds.log"))
     except (RunFailed, json.JSONDecodeError) as e:
         say(f"a3c2 bounds failed, no bounds: {str(e).splitlines()[0]}")
         return {}

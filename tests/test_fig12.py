@@ -150,3 +150,36 @@ def test_adopt_run_says_whether_a_run_has_a_commands_config(tmp_path, capsys):
     assert adopt_run.main([str(run), "--", "a3c2", "train", "--preset", "navigation", "--seed", "3", "--out", "y"]) == 0
     assert adopt_run.main([str(run), "--", "a3c2", "train", "--preset", "navigation", "--seed", "4", "--out", "y"]) == 1
     assert capsys.readouterr().out.splitlines() == ["the same config", "differs in train.seed"]
+
+
+def test_tag_against_the_learned_prey_gives_every_algorithm_the_same_frozen_prey(tmp_path):
+    prey = "docs/runs/mixed-motive/tag-learned-prey/prey1"
+    assert (Path(__file__).resolve().parents[1] / prey / "actor.safetensors").is_file()
+    maddpg = fig12.Run("mpe-tag-learned-prey", "maddpg", 1, 6_000_000, tmp_path).command()
+    assert maddpg[maddpg.index("--env") + 1] == "mpe-tag" and f'--env-arg=prey_policy="{prey}"' in maddpg
+    a3c = fig12.Run("mpe-tag-learned-prey", "a3c", 2, 6_000_000, tmp_path).command()
+    assert a3c[a3c.index("--preset") + 1] == "mpe-tag" and f'--env-arg=prey_policy="{prey}"' in a3c
+    # what `a3c2 train --preset mpe-tag --env-arg prey_policy=PREY` trains, the run of RESULTS' table
+    from adopt_run import config_of_command, differences
+
+    by_hand = config_of_command(["a3c2", "train", "--preset", "mpe-tag", "--env-arg", f"prey_policy={prey}",
+                                 "--seed", "2", "--comm-channels", "0", "--out", "x"])
+    assert differences(config_of_command(a3c), by_hand) == []
+    assert fig12.budget_of("mpe-tag-learned-prey", "preset", None) == 6_000_000  # the mpe-tag preset's
+    assert fig12.key_metric("mpe-tag-learned-prey") == "env/touches"
+    assert fig12.key_metric("navigation") == "env/covered" and fig12.scenario_args("navigation") == {}
+
+
+def test_the_bounds_of_a_scenario_are_measured_with_its_env_arguments(tmp_path, monkeypatch):
+    import reproduce
+
+    calls = []
+    monkeypatch.setattr(reproduce, "run_command",
+                        lambda cmd, log: calls.append(cmd) or json.dumps({"random": {"return_mean": 3.1}}))
+    found = reproduce.bounds("mpe-tag", 10, tmp_path, {"prey_policy": "p/prey1"}, name="mpe-tag-learned-prey")
+    assert found == {"random": {"return_mean": 3.1}}
+    assert calls[0][calls[0].index("bounds"):] == ["bounds", "--preset", "mpe-tag", '--env-arg=prey_policy="p/prey1"',
+                                                  "--episodes", "10", "--json"]
+    assert (tmp_path / "mpe-tag-learned-prey-bounds-10.json").is_file()  # cached under the scenario's name
+    assert reproduce.bounds("mpe-tag", 10, tmp_path, {"prey_policy": "p/prey1"}, name="mpe-tag-learned-prey") == found
+    assert len(calls) == 1

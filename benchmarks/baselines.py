@@ -46,6 +46,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--route", default=None,
                         help="batched (one TorchRL env of B copies; the default where the env has a native core) "
                              "or pettingzoo (TorchRL's PettingZooWrapper, one copy per env)")
+    parser.add_argument("--eval-episodes", type=int, default=0,
+                        help="after training, episodes of the policy without exploration (as a3c2 eval "
+                             "measures a checkpoint), written to OUT/eval.json; 0: none")
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=V",
                         help="a BenchMARL config field (experiment., algorithm. or model.); repeatable")
     args = parser.parse_args(argv)
@@ -55,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     run = BaselineRun(algorithm=args.algorithm.lower(), env=args.env, max_steps=args.max_steps, seed=args.seed,
                       out=args.out, env_kwargs=_pairs(args.env_arg, "--env-arg"),
                       log_interval=args.log_interval, overrides=_pairs(args.set, "--set"),
-                      model=args.model, route=args.route, max_time=args.max_time)
+                      model=args.model, route=args.route, max_time=args.max_time,
+                      eval_episodes=args.eval_episodes)
     try:
         line = run_baseline(run)
     except BaselineError as e:

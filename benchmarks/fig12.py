@@ -28,7 +28,9 @@ run through ``benchmarks/baselines.py`` and A3C2 through ``a3c2 train`` in that 
   episodes that ended in the last 10 % of the budget (as metrics.jsonl logs them: sampled
   actions for A3C2 and the policy-gradient baselines, epsilon-greedy for QMIX/VDN, exploration
   noise for MADDPG/IDDPG), and the env's key metric the same way. A3C2 runs also get a greedy
-  ``a3c2 eval`` (``--episodes``). Mean ± std over seeds (ddof = 1).
+  ``a3c2 eval`` (``--episodes``), and each baseline an evaluation of its policy without its
+  exploration after training, counted the same way (a3c2/baselines/final_eval.py; runs made
+  before it have none). Mean ± std over seeds (ddof = 1).
 - **Outputs**: ``OUT/ENV-ALGO-sS/`` per run (reused when its ``result.json`` exists),
   ``OUT/fig12-ENV.png`` (training return against env steps, one curve per algorithm, the
   random and oracle policies of ``a3c2 bounds`` dashed), ``OUT/fig12.md`` and ``OUT/fig12.json``;
@@ -133,6 +135,7 @@ class Run:
     out: Path
     small: bool = False  # the "small" budgets: A3C2 with short rollouts, fine-grained logging
     max_time: float = MAX_TIME
+    eval_episodes: int = 300  # a baseline's policy without exploration after training (its eval.json)
 
     @property
     def run_dir(self) -> Path:
@@ -152,6 +155,7 @@ class Run:
         return [sys.executable, str(BASELINES_SCRIPT), algorithm, "--model", model or "mlp", "--env", preset.env.name,
                 *env_arg_flags(env_args),
                 "--max-steps", str(self.budget), "--max-time", f"{self.max_time:g}", "--seed", str(self.seed),
+                "--eval-episodes", str(self.eval_episodes),
                 "--log-interval", "2" if self.small else "10",
                 f"--set=experiment.gamma={preset.train.gamma}", "--out", str(self.run_dir)]
 
@@ -196,6 +200,8 @@ def record_result(run: Run, wall: float, cut: bool, episodes: int, log: Path, **
     if run.algorithm in OUR_VARIANTS:
         result["greedy"] = json.loads(run_command([*A3C2, "eval", str(run.run_dir), "--episodes", str(episodes),
                                                    "--json"], log))
+    elif (run.run_dir / "eval.json").is_file():  # the baseline without its exploration (final_eval.py)
+        result["greedy"] = json.loads((run.run_dir / "eval.json").read_text())
     write_json(run.run_dir / "result.json", result)
     return result
 
@@ -290,8 +296,9 @@ def _cell(s: dict, digits: int = 2) -> str:
 
 def markdown(tables: dict, episodes: int) -> str:
     out = ["# Fig. 12: baselines beside A3C2 at one env-step budget", "",
-           f"Training return over the last {FINAL_FRACTION:.0%} of the budget; A3C2's greedy `a3c2 eval` "
-           f"over {episodes} episodes beside it. Mean ± std over seeds.", ""]
+           f"Training return over the last {FINAL_FRACTION:.0%} of the budget; beside it the greedy return: "
+           f"A3C2's `a3c2 eval` over {episodes} episodes, a baseline's policy without its exploration over as "
+           f"many (where its run has an eval.json). Mean ± std over seeds.", ""]
     for env, table in tables.items():
         name = (table["metric"] or "metric")[4:]
         out += [f"## {env} ({table['budget']:,} env steps per run)", "",
@@ -354,7 +361,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--budget", type=int, default=None, help="env steps per run for every env")
     parser.add_argument("--max-time", type=float, default=MAX_TIME,
                         help="seconds after which a baseline stops short of its budget, marked as cut")
-    parser.add_argument("--episodes", type=int, default=300, help="greedy eval episodes of the A3C2 runs")
+    parser.add_argument("--episodes", type=int, default=300,
+                        help="greedy eval episodes of every run (a baseline's: its policy without exploration)")
     parser.add_argument("--jobs", type=int, default=2, help="runs at once (each baseline uses one core)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--table-only", action="store_true", help="tables and figures of the runs already in --out")
@@ -376,7 +384,7 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     # seed by seed, so that an interrupted sweep has every algorithm at the first seeds
     runs = [Run(env, algorithm, seed, budget_of(env, args.budgets, args.budget), args.out,
-                small=args.budgets == "small", max_time=args.max_time)
+                small=args.budgets == "small", max_time=args.max_time, eval_episodes=args.episodes)
             for seed in range(1, args.seeds + 1) for env in args.envs
             for algorithm in algorithms_for(env, args.algorithms)]
     say(f"fig12: {len(runs)} runs, {args.jobs} at a time")

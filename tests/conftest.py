@@ -35,7 +35,8 @@ TIERS = {
         test_run_dir test_sample_efficiency test_seeding test_server_coalesce test_server_core test_team
         test_wire""",
     "integration": """
-        test_acting test_baselines_batched_env test_baselines_smoke test_bounds test_cli_options
+        test_acting test_baselines_batched_env test_baselines_final_eval test_baselines_smoke test_bounds
+        test_cli_options
         test_continuous_actions test_deploy_serial test_env_check test_env_grid test_mpe_native
         test_reproduce test_scripted_teams test_serial_trainer test_server_config test_teams test_transport
         test_worker_accumulate test_worker_connect test_worker_reports test_worker_threads""",

@@ -26,7 +26,7 @@ B, SEED = 3, 11
 
 
 def wrapper_route(name: str, sink: EpisodeSink) -> SerialEnv:
-    return SerialEnv(B, [lambda k=k: wrapped_copy(name, SHORT[name], SEED + k, sink=sink) for k in range(B)])
+    return SerialEnv(B, [lambda k=k: wrapped_copy(name, SHORT[name], SEED + k, sink=sink, copy=k) for k in range(B)])
 
 
 def batched_route(name: str, sink: EpisodeSink, num_envs: int = B, **kwargs) -> BatchedCoreEnv:
@@ -84,7 +84,7 @@ def test_batched_env_steps_as_the_wrapper_route_does(name):
     # The same finished episodes, as a3c2 counts them (the order within a step may differ; a
     # return is summed over the agents in another order, so it may differ in its last bits).
     assert len(sinks[1].episodes) == resets
-    order = lambda episodes: sorted(episodes, key=lambda e: (e["length"], round(e["return"], 6)))  # noqa: E731
+    order = lambda episodes: sorted(episodes, key=lambda e: (e["env"], e["length"], round(e["return"], 6)))  # noqa: E731
     for serial, batched in zip(order(sinks[0].episodes), order(sinks[1].episodes)):
         assert batched == pytest.approx(serial, rel=1e-12, abs=1e-12)
 

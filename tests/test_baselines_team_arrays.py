@@ -21,7 +21,7 @@ B, SEED = 3, 11
 
 def single_copies(name: str, sink: EpisodeSink) -> list[FixedTeamEnv]:
     copies = [FixedTeamEnv(envs.make(name, **SHORT[name]), pad_team=name == "traffic", continuous_actions=False,
-                           sink=sink) for _ in range(B)]
+                           sink=sink, copy=b) for b in range(B)]
     for b, env in enumerate(copies):
         env.reset(seed=SEED + b)  # as TorchRL's wrapper does when it is built with seed SEED + b
     return copies
@@ -67,7 +67,7 @@ def test_team_arrays_step_as_fixed_team_copies_do(name):
         ends += finished.size
     assert ends >= B
     assert sinks[0].agent_steps == sinks[1].agent_steps > 0
-    order = lambda episodes: sorted(episodes, key=lambda e: (e["length"], round(e["return"], 6)))  # noqa: E731
+    order = lambda episodes: sorted(episodes, key=lambda e: (e["env"], e["length"], round(e["return"], 6)))  # noqa: E731
     assert len(sinks[0].episodes) == len(sinks[1].episodes) == ends
     for single, batched in zip(order(sinks[0].episodes), order(sinks[1].episodes)):
         assert batched == pytest.approx(single, rel=1e-12, abs=1e-12)

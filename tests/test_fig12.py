@@ -183,3 +183,16 @@ def test_the_bounds_of_a_scenario_are_measured_with_its_env_arguments(tmp_path, 
     assert (tmp_path / "mpe-tag-learned-prey-bounds-10.json").is_file()  # cached under the scenario's name
     assert reproduce.bounds("mpe-tag", 10, tmp_path, {"prey_policy": "p/prey1"}, name="mpe-tag-learned-prey") == found
     assert len(calls) == 1
+
+
+def test_a_baselines_greedy_return_is_its_policy_without_exploration(tmp_path):
+    run = fig12.Run("mpe-tag-learned-prey", "maddpg", 1, 100_000, tmp_path, eval_episodes=40)
+    cmd = run.command()
+    assert cmd[cmd.index("--eval-episodes") + 1] == "40"
+    write_metrics(run.run_dir, [(100_000, 10, 20.0, None)])
+    (run.run_dir / "eval.json").write_text(json.dumps({"return_mean": 31.0, "policy": "deterministic"}))
+    result = fig12.record_result(run, 50.0, False, 40, tmp_path / "log")
+    assert result["greedy"] == {"return_mean": 31.0, "policy": "deterministic"}
+    assert result["final"]["return"] == 20.0
+    (run.run_dir / "eval.json").unlink()  # a run made before the evaluation existed
+    assert "greedy" not in fig12.record_result(run, 50.0, False, 40, tmp_path / "log")

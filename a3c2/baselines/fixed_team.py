@@ -32,10 +32,15 @@ from envs import contract
 @dataclass
 class EpisodeSink:
     """What the training envs report: finished episodes (drained by the metrics writer) and the
-    number of steps taken by agents that were in the team."""
+    number of steps taken by agents that were in the team. A record carries the env copy it ran
+    in as "env", as a3c2's own episode records do, so an evaluation can take as many episodes from
+    every copy (``a3c2.algo.episode_stats.equal_share``)."""
 
     episodes: list[dict] = field(default_factory=list)
     agent_steps: int = 0
+
+    def add(self, record: dict, copy: int | None) -> None:
+        self.episodes.append(record if copy is None else {**record, "env": copy})
 
     def drain(self) -> list[dict]:
         done, self.episodes = self.episodes, []
@@ -43,8 +48,10 @@ class EpisodeSink:
 
 
 class FixedTeamEnv(ParallelEnv):
-    def __init__(self, env, *, pad_team: bool, continuous_actions: bool, sink: EpisodeSink | None = None):
+    def __init__(self, env, *, pad_team: bool, continuous_actions: bool, sink: EpisodeSink | None = None,
+                 copy: int | None = None):
         self.env = env
+        self.copy = copy  # which copy of a SerialEnv this is, for the sink's records
         self.pad_team = pad_team
         self.continuous_actions = continuous_actions
         self.sink = sink
@@ -104,7 +111,7 @@ class FixedTeamEnv(ParallelEnv):
             if self.sink is not None:
                 record = {"return": self._return, "length": self._length}
                 record.update(contract.episode_metrics(self.env, infos))
-                self.sink.episodes.append(record)
+                self.sink.add(record, self.copy)
         return self._observations(obs), out_rewards, out_term, out_trunc, self._infos()
 
     def _discrete(self, agent: str, action) -> int:

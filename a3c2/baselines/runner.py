@@ -24,6 +24,7 @@ from benchmarl.models.mlp import MlpConfig
 
 import envs
 
+from .final_eval import evaluate_policy
 from .metrics import MetricsWriter, TimeBudgetSpent
 from .task import ROUTES, VARYING_TEAMS, A3C2EnvTask, default_route
 
@@ -108,6 +109,9 @@ class BaselineRun:
     route: str | None = None
     """How BenchMARL steps the env (task.py): "batched" (default where the env has a native core)
     or "pettingzoo"."""
+    eval_episodes: int = 0
+    """Episodes of the trained policy without exploration after training (final_eval.py), written
+    to OUT/eval.json (0: none)."""
 
     @property
     def chosen_route(self) -> str:
@@ -120,6 +124,8 @@ def configs(run: BaselineRun):
         raise BaselineError(f"unknown algorithm {run.algorithm!r}; known: {', '.join(ALGORITHMS)}")
     if run.max_steps < 1:
         raise BaselineError(f"--max-steps must be >= 1, got {run.max_steps}")
+    if run.eval_episodes < 0:
+        raise BaselineError(f"--eval-episodes must be >= 0, got {run.eval_episodes}")
     if run.max_time < 0:
         raise BaselineError(f"--max-time must be >= 0, got {run.max_time}")
     if run.model not in MODELS:
@@ -192,25 +198,40 @@ def _plain(config) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(config), default=str))
 
 
-def run_baseline(run: BaselineRun) -> dict:
-    """Train, writing OUT/config.json and OUT/metrics.jsonl; returns the last metrics line."""
+def build_experiment(run: BaselineRun, callbacks=()) -> Experiment:
+    """The run's BenchMARL Experiment on its A3C2EnvTask, not yet run."""
     experiment_cfg, algorithm_cfg, model_cfg = configs(run)
     torch.set_num_threads(TORCH_THREADS)
     if run.env not in envs.names():
         raise BaselineError(f"unknown environment {run.env!r}; known: {', '.join(envs.names())}")
     (run.out / "benchmarl").mkdir(parents=True, exist_ok=True)
     task = A3C2EnvTask(run.env, {"kwargs": dict(run.env_kwargs), "route": run.chosen_route})
+    return Experiment(task=task, algorithm_config=algorithm_cfg, model_config=model_cfg,
+                      seed=run.seed, config=experiment_cfg, callbacks=list(callbacks))
+
+
+def run_baseline(run: BaselineRun) -> dict:
+    """Train, writing OUT/config.json and OUT/metrics.jsonl (and OUT/eval.json with
+    ``eval_episodes``); returns the last metrics line."""
     writer = MetricsWriter(run.out, run.log_interval, run.max_time)
-    experiment = Experiment(task=task, algorithm_config=algorithm_cfg, model_config=model_cfg,
-                            seed=run.seed, config=experiment_cfg, callbacks=[writer])
-    config = config_json(run, experiment_cfg, algorithm_cfg, model_cfg, experiment.continuous_actions)
+    experiment = build_experiment(run, [writer])
+    task = experiment.task
+    config = config_json(run, experiment.config, experiment.algorithm_config, experiment.model_config,
+                         experiment.continuous_actions)
     (run.out / "config.json").write_text(json.dumps(config, indent=2, sort_keys=True))
     task.sink.drain()  # nothing from building the envs counts
     task.sink.agent_steps = 0
     writer.start()
     try:
         experiment.run()
+        cut = False
     except TimeBudgetSpent:
         print(f"stopped after --max-time {run.max_time:g} s, short of --max-steps {run.max_steps}", flush=True)
-        return writer.finish(cut=True)
-    return writer.finish()
+        cut = True
+    last = writer.finish(cut=cut)  # timing.json: the training alone
+    if run.eval_episodes:
+        result = evaluate_policy(experiment, run.eval_episodes)
+        (run.out / "eval.json").write_text(json.dumps(result, indent=2))
+        print(f"final evaluation without exploration: return {result['return_mean']:.3f} over "
+              f"{result['episodes']} episodes", flush=True)
+    return last

@@ -24,7 +24,7 @@ from typing import Callable
 
 from benchmarl.environments.common import TaskClass
 from torchrl.data import Composite
-from torchrl.envs import EnvBase, PettingZooWrapper
+from torchrl.envs import EnvBase, PettingZooWrapper, SerialEnv
 
 import envs
 from envs import contract
@@ -64,9 +64,19 @@ class A3C2EnvTask(TaskClass):
         def make() -> EnvBase:
             k = next(copies)
             return wrapped_copy(self.name, kwargs, None if seed is None else seed + k, continuous_actions,
-                                self.sink, device)
+                                self.sink, device, copy=k)
 
         return make
+
+    def separate_env(self, num_envs: int, continuous_actions: bool, seed: int, device, sink: EpisodeSink) -> EnvBase:
+        """``num_envs`` copies that report to ``sink``, not to the training's (the final evaluation's),
+        copy k reset first with seed + k: one batched env, or a SerialEnv of wrapped copies."""
+        kwargs = dict(self.config.get("kwargs", {}))
+        if self.route == "batched":
+            return BatchedCoreEnv(envs.native_core(self.name, num_envs, **kwargs), pad_team=self.name in VARYING_TEAMS,
+                                  continuous_actions=continuous_actions, seed=seed, sink=sink, device=device)
+        return SerialEnv(num_envs, [lambda k=k: wrapped_copy(self.name, kwargs, seed + k, continuous_actions, sink,
+                                                             device, copy=k) for k in range(num_envs)])
 
     def supports_continuous_actions(self) -> bool:
         return True  # through FixedTeamEnv's argmax relaxation, for MADDPG and IDDPG
@@ -113,11 +123,11 @@ def _role_groups(env) -> dict[str, list[str]]:
 
 
 def wrapped_copy(name: str, kwargs: dict, seed: int | None, continuous_actions: bool = False,
-                 sink: EpisodeSink | None = None, device="cpu") -> PettingZooWrapper:
-    """One copy of the "pettingzoo" route: TorchRL's wrapper around ``FixedTeamEnv(envs.make(...))``,
+                 sink: EpisodeSink | None = None, device="cpu", copy: int | None = None) -> PettingZooWrapper:
+    """Copy ``copy`` of the "pettingzoo" route: TorchRL's wrapper around ``FixedTeamEnv(envs.make(...))``,
     agents grouped by role, reset once with ``seed`` when built."""
     env = FixedTeamEnv(envs.make(name, **kwargs), pad_team=name in VARYING_TEAMS,
-                       continuous_actions=continuous_actions, sink=sink)
+                       continuous_actions=continuous_actions, sink=sink, copy=copy)
     return PettingZooWrapper(env, return_state=True, categorical_actions=True, group_map=_role_groups(env),
                              seed=seed, device=device)
 

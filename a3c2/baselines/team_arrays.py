@@ -121,7 +121,7 @@ class TeamArrays:
             return
         metrics = self.core.episodes_metrics(finished)
         for b, m in zip(finished.tolist(), metrics):
-            self.sink.episodes.append({"return": float(self._returns[b]), "length": int(self._lengths[b]), **m})
+            self.sink.add({"return": float(self._returns[b]), "length": int(self._lengths[b]), **m}, b)
 
     def _absent(self, over: np.ndarray) -> np.ndarray:
         """[B, J]: out of the team now, in a copy whose episode goes on with someone in it."""

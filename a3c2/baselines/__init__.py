@@ -38,4 +38,6 @@ one copy per env. Both routes show an env the same way:
 - Metrics: finished episodes are counted as a3c2 counts them (a team reward once, per-agent
   rewards summed) with the env's episode metrics, and written to metrics.jsonl in a3c2's form
   (metrics.py), so ``a3c2 plot`` overlays them on A3C2's curves.
+- Evaluation: ``--eval-episodes N`` plays the trained policy without exploration on fresh copies
+  after training, counted as ``a3c2 eval`` counts (final_eval.py), into eval.json.
 """

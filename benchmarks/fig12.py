@@ -90,7 +90,7 @@ BASELINE_ENV_ARGS = {"mpe-speaker-listener": {"builtin_comm": True}, "mpe-refere
 A3C2_SMALL_BUDGET = ("--envs-per-worker", "16", "--t-max", "5", "--lr", "2e-3")
 BASE_LABELS = {"a3c2": "A3C2 (CC>0)", "a3c": "A3C (CC=0)", "qmix": "QMIX", "vdn": "VDN", "mappo": "MAPPO",
                "ippo": "IPPO", "maddpg": "MADDPG", "iddpg": "IDDPG"}
-MODEL_LABELS = {"ff": "feed-forward", "fixedbeta": "GRU, fixed entropy weight"}
+MODEL_LABELS = {"ff": "feed-forward", "fixedbeta": "GRU, fixed entropy weight", "central": "centralized critic"}
 FINAL_FRACTION = 0.1  # the training return is read over the last 10 % of the budget
 CHECKPOINTS = (0.1, 0.5, 1.0)  # fractions of the budget, and of A3C2's wall time, in the tables
 MAX_TIME = 5400.0  # seconds a baseline may train before it is cut (the issue's 90 minutes)

@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 from adopt_run import config_of_command, copy_run, differences, training_seconds  # benchmarks/
 from preset_table import KEY_METRIC
-from reproduce import A3C2, RunFailed, bounds, plot, run_all, run_command, say, stats, write_json
+from reproduce import A3C2, RunFailed, bounds, env_arg_flags, plot, run_all, run_command, say, stats, write_json
 
 from a3c2.config import config_from_preset
 
@@ -158,10 +158,6 @@ class Run:
                 "--eval-episodes", str(self.eval_episodes),
                 "--log-interval", "2" if self.small else "10",
                 f"--set=experiment.gamma={preset.train.gamma}", "--out", str(self.run_dir)]
-
-
-def env_arg_flags(env_args: dict) -> list[str]:
-    return [f"--env-arg={k}={json.dumps(v)}" for k, v in env_args.items()]
 
 
 def final_window(run_dir: Path, budget: int, metric: str | None) -> dict:

@@ -235,6 +235,11 @@ def run_all(tasks: list, jobs: int, describe) -> tuple[list, list[str]]:
 
 # --- bounds, statistics, table, figure ----------------------------------------------------------
 
+def env_arg_flags(env_args: dict) -> list[str]:
+    """``--env-arg=KEY=JSON`` flags, as ``a3c2`` and benchmarks/baselines.py read them."""
+    return [f"--env-arg={k}={json.dumps(v)}" for k, v in env_args.items()]
+
+
 def bounds(preset: str, episodes: int, out: Path, env_args: dict | None = None, name: str | None = None) -> dict:
     """{policy: eval-like dict} from ``a3c2 bounds`` of the preset's env with ``env_args`` added
     (cached in OUT as NAME-bounds-EPISODES.json, NAME the preset's by default), or {} where it
@@ -249,8 +254,8 @@ def bounds(preset: str, episodes: int, out: Path, env_args: dict | None = None, 
         say("a3c2 bounds is not available here: no random/oracle bounds")
         return {}
     try:
-        flags = [f"--env-arg={k}={json.dumps(v)}" for k, v in (env_args or {}).items()]
-        raw = json.loads(run_command([*A3C2, "bounds", "--preset", preset, *flags, "--episodes", str(episodes),
+        raw = json.loads(run_command([*A3C2, "bounds", "--preset", preset, *env_arg_flags(env_args or {}),
+                                      "--episodes", str(episodes),
                                       "--json"], out / "logs" / f"{name}-bounds.log"))
     except (RunFailed, json.JSONDecodeError) as e:
         say(f"a3c2 bounds failed, no bounds: {str(e).splitlines()[0]}")

@@ -33,13 +33,11 @@ def evaluate_policy(experiment, episodes: int, seed: int = EVAL_SEED, copies: in
     sink = EpisodeSink()
     env = _eval_env(experiment, copies, seed, sink)
     per_copy = -(-episodes // copies)
-    steps = {"left": per_copy * MAX_STEPS_PER_EPISODE}
 
     def finished_batches():
         td = env.reset()
         with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
-            while steps["left"] > 0:
-                steps["left"] -= 1
+            for _ in range(per_copy * MAX_STEPS_PER_EPISODE):
                 _, td = env.step_and_maybe_reset(experiment.policy(td))
                 yield sink.drain()
         raise RuntimeError(f"final evaluation: fewer than {per_copy} episodes a copy after "

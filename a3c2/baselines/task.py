@@ -54,11 +54,8 @@ class A3C2EnvTask(TaskClass):
     def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None,
                     device) -> Callable[[], EnvBase]:
         kwargs = dict(self.config.get("kwargs", {}))
-        pad_team = self.name in VARYING_TEAMS
         if self.route == "batched":
-            return lambda: BatchedCoreEnv(envs.native_core(self.name, num_envs, **kwargs), pad_team=pad_team,
-                                          continuous_actions=continuous_actions, seed=seed, sink=self.sink,
-                                          device=device)
+            return lambda: self._batched(num_envs, continuous_actions, seed, device, self.sink)
         copies = itertools.count()
 
         def make() -> EnvBase:
@@ -71,12 +68,17 @@ class A3C2EnvTask(TaskClass):
     def separate_env(self, num_envs: int, continuous_actions: bool, seed: int, device, sink: EpisodeSink) -> EnvBase:
         """``num_envs`` copies that report to ``sink``, not to the training's (the final evaluation's),
         copy k reset first with seed + k: one batched env, or a SerialEnv of wrapped copies."""
-        kwargs = dict(self.config.get("kwargs", {}))
         if self.route == "batched":
-            return BatchedCoreEnv(envs.native_core(self.name, num_envs, **kwargs), pad_team=self.name in VARYING_TEAMS,
-                                  continuous_actions=continuous_actions, seed=seed, sink=sink, device=device)
+            return self._batched(num_envs, continuous_actions, seed, device, sink)
+        kwargs = dict(self.config.get("kwargs", {}))
         return SerialEnv(num_envs, [lambda k=k: wrapped_copy(self.name, kwargs, seed + k, continuous_actions, sink,
                                                              device, copy=k) for k in range(num_envs)])
+
+    def _batched(self, num_envs: int, continuous_actions: bool, seed: int | None, device,
+                 sink: EpisodeSink) -> BatchedCoreEnv:
+        core = envs.native_core(self.name, num_envs, **self.config.get("kwargs", {}))
+        return BatchedCoreEnv(core, pad_team=self.name in VARYING_TEAMS, continuous_actions=continuous_actions,
+                              seed=seed, sink=sink, device=device)
 
     def supports_continuous_actions(self) -> bool:
         return True  # through FixedTeamEnv's argmax relaxation, for MADDPG and IDDPG
